@@ -1,0 +1,5 @@
+"""PyTorch reference of DCIRNet (architecture.md).  See xtask/reference/README.md."""
+from .config import CONFIG_KEY, FORMAT, DcirConfig
+from .model import DcirNet, count_parameters, part_counts
+
+__all__ = ["DcirConfig", "DcirNet", "count_parameters", "part_counts", "FORMAT", "CONFIG_KEY"]
