@@ -1,0 +1,249 @@
+//! The GPU context: adapter choice, device creation, the kernel profile and the pipeline cache.
+//!
+//! A context is either created headless ([`GpuContext::new`]) or wraps a device that a host
+//! application already owns ([`GpuContext::from_device`]).
+
+mod pipelines;
+mod profile;
+
+pub use pipelines::{BindingKind, BindingSignature, Pipeline, PipelineCache};
+pub use profile::KernelProfile;
+
+use crate::error::{Error, Result};
+use std::sync::Arc;
+
+/// How to choose the adapter and the kernel profile. [`ContextOptions::from_env`] reads the
+/// usual variables: `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`, `WGPU_POWER_PREF`, `DCIRNET_PROFILE`.
+#[derive(Clone, Debug, Default)]
+pub struct ContextOptions {
+    /// Backends to search; `None` means all that this build supports.
+    pub backends: Option<wgpu::Backends>,
+    /// Pick the first adapter whose name contains this (case-insensitive).
+    pub adapter_name: Option<String>,
+    /// Force a kernel profile instead of choosing one from the adapter type.
+    pub profile: Option<KernelProfile>,
+}
+
+impl ContextOptions {
+    /// Options taken from the environment variables named above.
+    pub fn from_env() -> Result<Self> {
+        let profile = match KernelProfile::from_env() {
+            None => None,
+            Some(Ok(p)) => Some(p),
+            Some(Err(e)) => return Err(Error::NoAdapter(format!("DCIRNET_PROFILE: {e}"))),
+        };
+        Ok(ContextOptions {
+            backends: wgpu::Backends::from_env(),
+            adapter_name: std::env::var("WGPU_ADAPTER_NAME")
+                .ok()
+                .filter(|s| !s.is_empty()),
+            profile,
+        })
+    }
+}
+
+/// A device, its queue, the kernel profile in use and the pipelines built on it.
+///
+/// Cloning is cheap and shares the pipeline cache.
+///
+/// ```no_run
+/// # fn main() -> dcirnet::Result<()> {
+/// let ctx = dcirnet::GpuContext::new()?;
+/// println!("{} with the {} kernel profile", ctx.adapter_summary(), ctx.profile());
+/// # Ok(()) }
+/// ```
+#[derive(Clone)]
+pub struct GpuContext {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter_info: Option<wgpu::AdapterInfo>,
+    profile: KernelProfile,
+    pipelines: Arc<PipelineCache>,
+}
+
+impl GpuContext {
+    /// A headless context on the best adapter, honouring the environment ([`ContextOptions::from_env`]).
+    pub fn new() -> Result<Self> {
+        Self::with_options(&ContextOptions::from_env()?)
+    }
+
+    /// A headless context chosen by `options`.
+    pub fn with_options(options: &ContextOptions) -> Result<Self> {
+        pollster::block_on(Self::create(options))
+    }
+
+    async fn create(options: &ContextOptions) -> Result<Self> {
+        let backends = options.backends.unwrap_or(wgpu::Backends::all());
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = choose_adapter(&instance, backends, options.adapter_name.as_deref()).await?;
+        let info = adapter.get_info();
+        let features = adapter.features() & Self::optional_features();
+        let limits = adapter.limits();
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("dcirnet"),
+                required_features: features,
+                required_limits: limits,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| Error::DeviceRequest {
+                adapter: info.name.clone(),
+                reason: e.to_string(),
+            })?;
+        let profile = options
+            .profile
+            .unwrap_or_else(|| KernelProfile::for_adapter(&info));
+        Ok(Self::assemble(device, queue, Some(info), profile))
+    }
+
+    /// Wraps a device that a host application created. `profile` of `None` means
+    /// [`KernelProfile::Gpu`], unless `adapter_info` says the adapter is a CPU.
+    pub fn from_device(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter_info: Option<wgpu::AdapterInfo>,
+        profile: Option<KernelProfile>,
+    ) -> Self {
+        let profile = profile
+            .or_else(|| adapter_info.as_ref().map(KernelProfile::for_adapter))
+            .unwrap_or(KernelProfile::Gpu);
+        Self::assemble(device, queue, adapter_info, profile)
+    }
+
+    fn assemble(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter_info: Option<wgpu::AdapterInfo>,
+        profile: KernelProfile,
+    ) -> Self {
+        GpuContext {
+            device,
+            queue,
+            adapter_info,
+            profile,
+            pipelines: Arc::new(PipelineCache::default()),
+        }
+    }
+
+    /// The same device and queue with another kernel profile and a pipeline cache of its own.
+    pub fn with_profile(&self, profile: KernelProfile) -> Self {
+        Self::assemble(
+            self.device.clone(),
+            self.queue.clone(),
+            self.adapter_info.clone(),
+            profile,
+        )
+    }
+
+    /// Features that dcirnet uses when the adapter has them (timestamps for profiling).
+    pub fn optional_features() -> wgpu::Features {
+        wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
+    }
+
+    /// The device.
+    pub fn device(&self) -> &wgpu::Device {
+        &self.device
+    }
+    /// The queue.
+    pub fn queue(&self) -> &wgpu::Queue {
+        &self.queue
+    }
+    /// The kernel profile in use.
+    pub fn profile(&self) -> KernelProfile {
+        self.profile
+    }
+    /// Adapter information, when known.
+    pub fn adapter_info(&self) -> Option<&wgpu::AdapterInfo> {
+        self.adapter_info.as_ref()
+    }
+    /// The pipelines built so far on this context.
+    pub fn pipelines(&self) -> &PipelineCache {
+        &self.pipelines
+    }
+    /// One line naming the adapter, its backend and driver.
+    pub fn adapter_summary(&self) -> String {
+        match &self.adapter_info {
+            Some(i) => format!(
+                "{} ({:?}, {:?}, {} {})",
+                i.name, i.backend, i.device_type, i.driver, i.driver_info
+            ),
+            None => "host-provided device".to_string(),
+        }
+    }
+
+    /// Blocks until all submitted work is done.
+    pub fn wait_idle(&self) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| Error::Gpu {
+                action: "waiting for the GPU".into(),
+                reason: e.to_string(),
+            })
+    }
+}
+
+/// Every adapter the backends can see, for `dcirnet info`.
+pub fn enumerate_adapters(backends: Option<wgpu::Backends>) -> Vec<wgpu::AdapterInfo> {
+    let backends = backends.unwrap_or(wgpu::Backends::all());
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends;
+    let instance = wgpu::Instance::new(desc);
+    pollster::block_on(instance.enumerate_adapters(backends))
+        .iter()
+        .map(|a| a.get_info())
+        .collect()
+}
+
+/// Ranks adapters: real GPUs before CPU emulators, native APIs before GL.
+fn rank(info: &wgpu::AdapterInfo) -> (u8, u8) {
+    let device = match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    };
+    let backend = if info.backend == wgpu::Backend::Gl {
+        1
+    } else {
+        0
+    };
+    (device, backend)
+}
+
+async fn choose_adapter(
+    instance: &wgpu::Instance,
+    backends: wgpu::Backends,
+    name: Option<&str>,
+) -> Result<wgpu::Adapter> {
+    let mut adapters = instance.enumerate_adapters(backends).await;
+    if adapters.is_empty() {
+        return Err(Error::NoAdapter(format!(
+            "no GPU adapter found (backends {backends:?}). Install a GPU driver, or Mesa's software \
+             Vulkan driver lavapipe (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers libvulkan1`) \
+             and select it with VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.json"
+        )));
+    }
+    if let Some(wanted) = name {
+        let wanted_lc = wanted.to_lowercase();
+        let names: Vec<String> = adapters
+            .iter()
+            .map(|a| format!("'{}' ({:?})", a.get_info().name, a.get_info().backend))
+            .collect();
+        return adapters
+            .into_iter()
+            .find(|a| a.get_info().name.to_lowercase().contains(&wanted_lc))
+            .ok_or_else(|| {
+                Error::NoAdapter(format!(
+                    "WGPU_ADAPTER_NAME='{wanted}' matches no adapter; available: {}",
+                    names.join(", ")
+                ))
+            });
+    }
+    adapters.sort_by_key(|a| rank(&a.get_info()));
+    Ok(adapters.remove(0))
+}

@@ -1,0 +1,135 @@
+//! Compute pipelines, created once per (kernel variant, binding signature) and shared by every
+//! graph on a context. Shapes never enter the key: they travel in each dispatch's uniforms.
+
+use crate::error::{Error, Result};
+use crate::shader::KernelKey;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+/// How one binding of a kernel is used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum BindingKind {
+    /// The dispatch's parameter block (`var<uniform>`).
+    Uniform,
+    /// A tensor the kernel reads (`var<storage, read>`).
+    Read,
+    /// A tensor the kernel writes (`var<storage, read_write>`).
+    Write,
+}
+
+/// The bindings of a kernel: `(@binding number in group 0, use)`, in binding order. Numbers may
+/// leave gaps, so that optional bindings keep fixed numbers in the shader.
+pub type BindingSignature = Vec<(u32, BindingKind)>;
+
+/// A compute pipeline and the layout of its one bind group.
+#[derive(Debug)]
+pub struct Pipeline {
+    /// The pipeline.
+    pub pipeline: wgpu::ComputePipeline,
+    /// Layout of bind group 0.
+    pub layout: wgpu::BindGroupLayout,
+}
+
+/// The cache of pipelines of a context.
+#[derive(Default)]
+pub struct PipelineCache {
+    pipelines: Mutex<HashMap<(KernelKey, BindingSignature), Arc<Pipeline>>>,
+}
+
+impl PipelineCache {
+    /// The pipeline for `key` with `signature`, built on first use.
+    pub fn get(
+        &self,
+        device: &wgpu::Device,
+        key: &KernelKey,
+        signature: &[(u32, BindingKind)],
+    ) -> Result<Arc<Pipeline>> {
+        let map_key = (key.clone(), signature.to_vec());
+        if let Some(p) = self.lock().get(&map_key) {
+            return Ok(p.clone());
+        }
+        let pipeline = Arc::new(build(device, key, signature)?);
+        self.lock().insert(map_key, pipeline.clone());
+        Ok(pipeline)
+    }
+
+    /// How many pipelines were built.
+    pub fn len(&self) -> usize {
+        self.lock().len()
+    }
+
+    /// Whether none was built yet.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn lock(
+        &self,
+    ) -> std::sync::MutexGuard<'_, HashMap<(KernelKey, BindingSignature), Arc<Pipeline>>> {
+        // A panic while holding the lock cannot leave the map inconsistent: take it anyway.
+        self.pipelines.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+fn build(
+    device: &wgpu::Device,
+    key: &KernelKey,
+    signature: &[(u32, BindingKind)],
+) -> Result<Pipeline> {
+    let label = key.to_string();
+    let wgsl = key.wgsl().map_err(|reason| Error::Shader {
+        shader: label.clone(),
+        reason,
+    })?;
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(&label),
+        source: wgpu::ShaderSource::Wgsl(wgsl.into()),
+    });
+    let entries: Vec<wgpu::BindGroupLayoutEntry> = signature
+        .iter()
+        .map(|&(binding, kind)| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: match kind {
+                BindingKind::Uniform => wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                BindingKind::Read | BindingKind::Write => wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage {
+                        read_only: kind == BindingKind::Read,
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+            },
+            count: None,
+        })
+        .collect();
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(&label),
+        entries: &entries,
+    });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(&label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some(&label),
+        layout: Some(&pipeline_layout),
+        module: &module,
+        entry_point: Some("main"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    if let Some(err) = pollster::block_on(scope.pop()) {
+        return Err(Error::Shader {
+            shader: label,
+            reason: err.to_string(),
+        });
+    }
+    Ok(Pipeline { pipeline, layout })
+}

@@ -1,0 +1,237 @@
+//! The graph: tensors and the nodes that compute them, a static memory plan, and the prepared,
+//! recordable form.
+//!
+//! A graph is built for one input size. Ops (in [`crate::ops`]) add nodes; each node records one
+//! or more [`Dispatch`]es. [`PreparedGraph::new`] then sorts the nodes, plans memory, uploads
+//! weights, and builds every pipeline and bind group once, so that encoding a run is pure
+//! recording.
+
+mod dispatch;
+mod plan;
+mod prepared;
+mod tensor;
+
+pub use dispatch::{grid, groups, Binding, Dispatch};
+pub use plan::{MemoryPlan, MemoryReport};
+pub use prepared::PreparedGraph;
+pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
+
+use crate::context::{BindingKind, KernelProfile};
+use crate::error::{Error, Result};
+use std::sync::Arc;
+
+/// One step of the network: a named group of dispatches that writes one or more tensors.
+#[derive(Clone, Debug)]
+pub struct Node {
+    /// What the node computes, e.g. `backbone_rgb.layers.0.blocks.1.attn`.
+    pub label: String,
+    /// The stage it belongs to, for per-stage timing (e.g. `backbone_rgb.stage0`).
+    pub stage: String,
+    /// The dispatches, in order.
+    pub dispatches: Vec<Dispatch>,
+    /// Floating-point operations (2 per multiply-add), for GFLOP/s reports.
+    pub flops: u64,
+}
+
+/// A graph under construction.
+///
+/// ```
+/// use dcirnet::graph::Graph;
+/// use dcirnet::KernelProfile;
+/// let mut g = Graph::new(KernelProfile::Cpu);
+/// let a = g.input("a", &[4, 8]);
+/// let b = g.input("b", &[4, 8]);
+/// let sum = dcirnet::ops::elementwise::add(&mut g, a, b, "a+b").unwrap();
+/// g.mark_output(sum);
+/// assert_eq!(g.info(sum).shape, vec![4, 8]);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Graph {
+    profile: KernelProfile,
+    tensors: Vec<TensorInfo>,
+    nodes: Vec<Node>,
+    stage: String,
+}
+
+impl Graph {
+    /// An empty graph whose ops will use kernels of `profile`.
+    pub fn new(profile: KernelProfile) -> Self {
+        Graph {
+            profile,
+            tensors: Vec::new(),
+            nodes: Vec::new(),
+            stage: String::new(),
+        }
+    }
+
+    /// The kernel profile ops should build for.
+    pub fn profile(&self) -> KernelProfile {
+        self.profile
+    }
+
+    /// Sets the stage name given to the nodes added from now on.
+    pub fn set_stage(&mut self, stage: &str) {
+        self.stage = stage.to_string();
+    }
+
+    fn add(&mut self, name: &str, shape: &[usize], layout: Layout, kind: TensorKind) -> TensorId {
+        self.tensors.push(TensorInfo {
+            name: name.to_string(),
+            shape: shape.to_vec(),
+            dtype: DType::F32,
+            layout,
+            kind,
+            is_output: false,
+        });
+        TensorId(self.tensors.len() - 1)
+    }
+
+    /// A tensor the host writes before each run.
+    pub fn input(&mut self, name: &str, shape: &[usize]) -> TensorId {
+        self.add(name, shape, Layout::RowMajor, TensorKind::Input)
+    }
+
+    /// A constant tensor. Fails when `data` does not have `shape`'s number of elements.
+    pub fn weight(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        layout: Layout,
+        data: Vec<f32>,
+    ) -> Result<TensorId> {
+        let n: usize = shape.iter().product();
+        if data.len() != n {
+            return Err(Error::Tensor {
+                name: name.into(),
+                reason: format!(
+                    "has {} values, expected {n} for shape {shape:?}",
+                    data.len()
+                ),
+            });
+        }
+        Ok(self.add(name, shape, layout, TensorKind::Weight(Arc::new(data))))
+    }
+
+    /// A new intermediate tensor, to be written by a node.
+    pub fn tensor(&mut self, name: &str, shape: &[usize], layout: Layout) -> TensorId {
+        self.add(name, shape, layout, TensorKind::Intermediate)
+    }
+
+    /// Marks a tensor to be read back after a run.
+    pub fn mark_output(&mut self, t: TensorId) {
+        self.tensors[t.0].is_output = true;
+    }
+
+    /// Adds a node.
+    pub fn push(&mut self, label: &str, dispatches: Vec<Dispatch>, flops: u64) {
+        self.nodes.push(Node {
+            label: label.to_string(),
+            stage: self.stage.clone(),
+            dispatches,
+            flops,
+        });
+    }
+
+    /// The tensor's description.
+    pub fn info(&self, t: TensorId) -> &TensorInfo {
+        &self.tensors[t.0]
+    }
+
+    /// The tensor's shape.
+    pub fn shape(&self, t: TensorId) -> &[usize] {
+        &self.tensors[t.0].shape
+    }
+
+    /// All tensors.
+    pub fn tensors(&self) -> &[TensorInfo] {
+        &self.tensors
+    }
+
+    /// All nodes, in insertion order.
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// Total floating-point operations of the graph.
+    pub fn flops(&self) -> u64 {
+        self.nodes.iter().map(|n| n.flops).sum()
+    }
+
+    /// Nodes in an order where every tensor is written before it is read. Fails on a tensor
+    /// with two writers, an intermediate read but never written, or a cycle.
+    pub fn topological_order(&self) -> Result<Vec<usize>> {
+        let mut producer: Vec<Option<usize>> = vec![None; self.tensors.len()];
+        for (i, node) in self.nodes.iter().enumerate() {
+            for b in node.dispatches.iter().flat_map(|d| &d.bindings) {
+                if b.kind == BindingKind::Write {
+                    match producer[b.tensor.0] {
+                        Some(p) if p != i => {
+                            return Err(Error::Tensor {
+                                name: self.tensors[b.tensor.0].name.clone(),
+                                reason: format!(
+                                    "written by two nodes ('{}' and '{}')",
+                                    self.nodes[p].label, node.label
+                                ),
+                            })
+                        }
+                        _ => producer[b.tensor.0] = Some(i),
+                    }
+                    if !matches!(self.tensors[b.tensor.0].kind, TensorKind::Intermediate) {
+                        return Err(Error::Tensor {
+                            name: self.tensors[b.tensor.0].name.clone(),
+                            reason: format!(
+                                "is an input or weight but node '{}' writes it",
+                                node.label
+                            ),
+                        });
+                    }
+                }
+            }
+        }
+        // Kahn's algorithm, always taking the earliest-added ready node: deterministic, and the
+        // identity when nodes were added in dependency order.
+        let n = self.nodes.len();
+        let mut deps: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut indegree = vec![0usize; n];
+        for (i, node) in self.nodes.iter().enumerate() {
+            let mut seen = Vec::new();
+            for b in node.dispatches.iter().flat_map(|d| &d.bindings) {
+                if b.kind != BindingKind::Read {
+                    continue;
+                }
+                let info = &self.tensors[b.tensor.0];
+                match (producer[b.tensor.0], &info.kind) {
+                    (Some(p), _) if p != i && !seen.contains(&p) => {
+                        seen.push(p);
+                        deps[p].push(i);
+                        indegree[i] += 1;
+                    }
+                    (None, TensorKind::Intermediate) => {
+                        return Err(Error::Tensor {
+                            name: info.name.clone(),
+                            reason: format!("is read by '{}' but no node writes it", node.label),
+                        })
+                    }
+                    _ => {}
+                }
+            }
+        }
+        let mut ready: std::collections::BTreeSet<usize> =
+            (0..n).filter(|&i| indegree[i] == 0).collect();
+        let mut order = Vec::with_capacity(n);
+        while let Some(&i) = ready.iter().next() {
+            ready.remove(&i);
+            order.push(i);
+            for &j in &deps[i] {
+                indegree[j] -= 1;
+                if indegree[j] == 0 {
+                    ready.insert(j);
+                }
+            }
+        }
+        if order.len() != n {
+            return Err(Error::Shape("the graph has a cycle".into()));
+        }
+        Ok(order)
+    }
+}

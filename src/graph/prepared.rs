@@ -1,0 +1,503 @@
+//! A graph made ready to run: buffers allocated by the memory plan, weights uploaded, and every
+//! pipeline and bind group built. Encoding is then pure recording into the caller's encoder.
+
+use super::plan::{padded, MemoryPlan, MemoryReport};
+use super::{Graph, TensorId, TensorInfo, TensorKind};
+use crate::context::{GpuContext, Pipeline};
+use crate::error::{Error, Result};
+use std::num::NonZeroU64;
+use std::sync::Arc;
+
+/// Where a tensor lives on the device.
+#[derive(Clone, Copy, Debug)]
+struct Location {
+    buffer: usize,
+    offset: u64,
+    size: u64,
+}
+
+struct PreparedDispatch {
+    pipeline: Arc<Pipeline>,
+    bind_group: wgpu::BindGroup,
+    workgroups: [u32; 3],
+}
+
+/// Per-node facts kept for reports and profiling.
+#[derive(Clone, Debug)]
+pub struct NodeReport {
+    /// The node's label.
+    pub label: String,
+    /// Its stage.
+    pub stage: String,
+    /// Its floating-point operations.
+    pub flops: u64,
+    /// Its dispatches, as indices into the graph's dispatch list.
+    pub dispatches: std::ops::Range<usize>,
+}
+
+/// A graph ready to be encoded and run.
+pub struct PreparedGraph {
+    tensors: Vec<TensorInfo>,
+    buffers: Vec<wgpu::Buffer>,
+    locations: Vec<Option<Location>>,
+    dispatches: Vec<PreparedDispatch>,
+    nodes: Vec<NodeReport>,
+    memory: MemoryReport,
+    pipeline_count: usize,
+    label: String,
+}
+
+const WEIGHT_CHUNK: u64 = 256 << 20;
+
+fn align_up(x: u64, a: u64) -> u64 {
+    x.div_ceil(a) * a
+}
+
+fn gpu_err(action: &str) -> impl Fn(wgpu::Error) -> Error + '_ {
+    move |e| Error::Gpu {
+        action: action.to_string(),
+        reason: e.to_string(),
+    }
+}
+
+impl PreparedGraph {
+    /// Plans memory, uploads weights and builds pipelines and bind groups for `graph` on `ctx`.
+    /// Fails with a clear error (never a panic) when a tensor or dispatch passes a device limit.
+    pub fn new(ctx: &GpuContext, graph: &Graph, label: &str) -> Result<Self> {
+        let device = ctx.device();
+        let limits = device.limits();
+        let order = graph.topological_order()?;
+        let plan = MemoryPlan::new(graph, &order);
+        let tensors = graph.tensors();
+
+        let max_binding = limits.max_storage_buffer_binding_size;
+        for t in tensors {
+            let bytes = padded(t.bytes());
+            if t.is_empty() {
+                return Err(Error::Tensor {
+                    name: t.name.clone(),
+                    reason: format!("has an empty shape {:?}", t.shape),
+                });
+            }
+            if bytes > max_binding {
+                return Err(Error::TensorTooLarge {
+                    name: t.name.clone(),
+                    bytes,
+                    limit_name: "max_storage_buffer_binding_size",
+                    limit: max_binding,
+                });
+            }
+        }
+        let max_groups = limits.max_compute_workgroups_per_dimension;
+        for node in graph.nodes() {
+            for d in &node.dispatches {
+                if let Some(&g) = d.workgroups.iter().find(|&&g| g > max_groups) {
+                    return Err(Error::TooManyWorkgroups {
+                        label: node.label.clone(),
+                        groups: g,
+                        limit: max_groups,
+                    });
+                }
+            }
+        }
+
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let usage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST;
+        let mut buffers = Vec::new();
+        let mut locations = vec![None; tensors.len()];
+
+        // Shared intermediate slots.
+        let slot_base = buffers.len();
+        for (i, &bytes) in plan.slot_bytes.iter().enumerate() {
+            buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(&format!("{label}/slot{i}")),
+                size: bytes,
+                usage,
+                mapped_at_creation: false,
+            }));
+        }
+        // Inputs and outputs get buffers of their own; weights are packed into chunks.
+        let align = (limits.min_storage_buffer_offset_alignment as u64).max(256);
+        let chunk_limit = WEIGHT_CHUNK
+            .min(limits.max_buffer_size)
+            .max(max_binding.min(limits.max_buffer_size));
+        let mut chunks: Vec<Vec<(usize, u64)>> = Vec::new();
+        let mut chunk_fill: Vec<u64> = Vec::new();
+        for (t, info) in tensors.iter().enumerate() {
+            let size = padded(info.bytes());
+            match &info.kind {
+                TensorKind::Intermediate if !info.is_output => {
+                    let slot = plan.slot_of[t].expect("planned");
+                    locations[t] = Some(Location {
+                        buffer: slot_base + slot,
+                        offset: 0,
+                        size,
+                    });
+                }
+                TensorKind::Input | TensorKind::Intermediate => {
+                    buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some(&format!("{label}/{}", info.name)),
+                        size,
+                        usage,
+                        mapped_at_creation: false,
+                    }));
+                    locations[t] = Some(Location {
+                        buffer: buffers.len() - 1,
+                        offset: 0,
+                        size,
+                    });
+                }
+                TensorKind::Weight(_) => {
+                    let at = chunk_fill.last().map(|&f| align_up(f, align));
+                    match at {
+                        Some(off) if off + size <= chunk_limit => {
+                            chunks.last_mut().unwrap().push((t, off));
+                            *chunk_fill.last_mut().unwrap() = off + size;
+                        }
+                        _ => {
+                            chunks.push(vec![(t, 0)]);
+                            chunk_fill.push(size);
+                        }
+                    }
+                }
+            }
+        }
+        for (c, members) in chunks.iter().enumerate() {
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(&format!("{label}/weights{c}")),
+                size: chunk_fill[c],
+                usage,
+                mapped_at_creation: true,
+            });
+            {
+                let mut view = buffer
+                    .slice(..)
+                    .get_mapped_range_mut()
+                    .map_err(|e| Error::Gpu {
+                        action: "mapping the weight buffer".into(),
+                        reason: e.to_string(),
+                    })?;
+                for &(t, off) in members {
+                    if let TensorKind::Weight(data) = &tensors[t].kind {
+                        let src: &[u8] = bytemuck::cast_slice(data.as_slice());
+                        view.slice(off as usize..off as usize + src.len())
+                            .copy_from_slice(src);
+                    }
+                    locations[t] = Some(Location {
+                        buffer: buffers.len(),
+                        offset: off,
+                        size: padded(tensors[t].bytes()),
+                    });
+                }
+            }
+            buffer.unmap();
+            buffers.push(buffer);
+        }
+
+        // Parameter blocks: one uniform buffer, one aligned slot per dispatch.
+        let ualign = limits.min_uniform_buffer_offset_alignment as u64;
+        let all: Vec<(usize, &super::Dispatch)> = order
+            .iter()
+            .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))
+            .collect();
+        let mut uniform_bytes = vec![0u8; (all.len().max(1) as u64 * ualign) as usize];
+        for (i, (_, d)) in all.iter().enumerate() {
+            if d.params.len() * 4 > ualign as usize {
+                return Err(Error::Shape(format!(
+                    "kernel {} has {} parameter words, over the slot size",
+                    d.kernel,
+                    d.params.len()
+                )));
+            }
+            let at = i * ualign as usize;
+            uniform_bytes[at..at + d.params.len() * 4]
+                .copy_from_slice(bytemuck::cast_slice(&d.params));
+        }
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(&format!("{label}/params")),
+            size: uniform_bytes.len() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: true,
+        });
+        uniforms
+            .slice(..)
+            .get_mapped_range_mut()
+            .map_err(|e| Error::Gpu {
+                action: "mapping the parameter buffer".into(),
+                reason: e.to_string(),
+            })?
+            .copy_from_slice(&uniform_bytes);
+        uniforms.unmap();
+
+        let mut dispatches = Vec::with_capacity(all.len());
+        let mut nodes = Vec::with_capacity(order.len());
+        let mut keys = std::collections::BTreeSet::new();
+        for &ni in &order {
+            let node = &graph.nodes()[ni];
+            let start = dispatches.len();
+            for d in &node.dispatches {
+                let i = dispatches.len();
+                let signature = d.signature();
+                let pipeline = ctx.pipelines().get(device, &d.kernel, &signature)?;
+                keys.insert((d.kernel.clone(), signature));
+                let mut entries = vec![wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &uniforms,
+                        offset: i as u64 * ualign,
+                        size: NonZeroU64::new(padded((d.params.len() * 4).max(16) as u64)),
+                    }),
+                }];
+                for b in &d.bindings {
+                    let loc = locations[b.tensor.0].expect("every tensor has a location");
+                    entries.push(wgpu::BindGroupEntry {
+                        binding: b.slot,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &buffers[loc.buffer],
+                            offset: loc.offset,
+                            size: NonZeroU64::new(loc.size),
+                        }),
+                    });
+                }
+                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some(&node.label),
+                    layout: &pipeline.layout,
+                    entries: &entries,
+                });
+                dispatches.push(PreparedDispatch {
+                    pipeline,
+                    bind_group,
+                    workgroups: d.workgroups,
+                });
+            }
+            nodes.push(NodeReport {
+                label: node.label.clone(),
+                stage: node.stage.clone(),
+                flops: node.flops,
+                dispatches: start..dispatches.len(),
+            });
+        }
+        buffers.push(uniforms);
+        if let Some(e) = pollster::block_on(oom.pop()) {
+            return Err(gpu_err("allocating the graph's buffers")(e));
+        }
+        if let Some(e) = pollster::block_on(validation.pop()) {
+            return Err(gpu_err("preparing the graph")(e));
+        }
+        Ok(PreparedGraph {
+            tensors: tensors.to_vec(),
+            buffers,
+            locations,
+            dispatches,
+            nodes,
+            memory: plan.report,
+            pipeline_count: keys.len(),
+            label: label.to_string(),
+        })
+    }
+
+    /// Memory use: planned peak against one buffer per tensor.
+    pub fn memory(&self) -> MemoryReport {
+        self.memory
+    }
+
+    /// Number of distinct pipelines the graph uses.
+    pub fn pipeline_count(&self) -> usize {
+        self.pipeline_count
+    }
+
+    /// Number of dispatches per run.
+    pub fn dispatch_count(&self) -> usize {
+        self.dispatches.len()
+    }
+
+    /// The nodes in execution order.
+    pub fn nodes(&self) -> &[NodeReport] {
+        &self.nodes
+    }
+
+    /// The description of a tensor.
+    pub fn info(&self, t: TensorId) -> &TensorInfo {
+        &self.tensors[t.0]
+    }
+
+    fn dedicated(&self, t: TensorId, what: &str) -> Result<Location> {
+        let info = self.tensors.get(t.0).ok_or_else(|| Error::Tensor {
+            name: format!("#{}", t.0),
+            reason: "is not in this graph".into(),
+        })?;
+        match info.kind {
+            TensorKind::Input => {}
+            TensorKind::Intermediate if info.is_output => {}
+            _ => {
+                return Err(Error::Tensor {
+                    name: info.name.clone(),
+                    reason: format!("cannot be {what}: it is not an input or output"),
+                })
+            }
+        }
+        Ok(self.locations[t.0].expect("dedicated tensors have buffers"))
+    }
+
+    /// The buffer, offset and size of an input or output tensor, for hosts that bind it directly.
+    pub fn buffer_of(&self, t: TensorId) -> Result<(&wgpu::Buffer, u64, u64)> {
+        let loc = self.dedicated(t, "bound")?;
+        Ok((
+            &self.buffers[loc.buffer],
+            loc.offset,
+            self.tensors[t.0].bytes(),
+        ))
+    }
+
+    /// Queues a write of `data` into input tensor `t`.
+    pub fn write_input(&self, queue: &wgpu::Queue, t: TensorId, data: &[f32]) -> Result<()> {
+        let loc = self.dedicated(t, "written")?;
+        let info = &self.tensors[t.0];
+        if !matches!(info.kind, TensorKind::Input) {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: "is an output, not an input".into(),
+            });
+        }
+        if data.len() != info.len() {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: format!(
+                    "got {} values, expected {} for shape {:?}",
+                    data.len(),
+                    info.len(),
+                    info.shape
+                ),
+            });
+        }
+        queue.write_buffer(
+            &self.buffers[loc.buffer],
+            loc.offset,
+            bytemuck::cast_slice(data),
+        );
+        Ok(())
+    }
+
+    /// Records the whole graph into `encoder` as one compute pass. No submit, no wait.
+    pub fn encode(&self, encoder: &mut wgpu::CommandEncoder) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(&self.label),
+            timestamp_writes: None,
+        });
+        for d in &self.dispatches {
+            pass.set_pipeline(&d.pipeline.pipeline);
+            pass.set_bind_group(0, &d.bind_group, &[]);
+            let [x, y, z] = d.workgroups;
+            pass.dispatch_workgroups(x, y, z);
+        }
+    }
+
+    /// Records the nodes with a timestamp before the first and after each node into `queries`
+    /// (which must hold `nodes().len() + 1` queries). Needs `TIMESTAMP_QUERY_INSIDE_ENCODERS`.
+    pub fn encode_timed(&self, encoder: &mut wgpu::CommandEncoder, queries: &wgpu::QuerySet) {
+        encoder.write_timestamp(queries, 0);
+        for (i, node) in self.nodes.iter().enumerate() {
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some(&node.label),
+                    timestamp_writes: None,
+                });
+                for d in &self.dispatches[node.dispatches.clone()] {
+                    pass.set_pipeline(&d.pipeline.pipeline);
+                    pass.set_bind_group(0, &d.bind_group, &[]);
+                    let [x, y, z] = d.workgroups;
+                    pass.dispatch_workgroups(x, y, z);
+                }
+            }
+            encoder.write_timestamp(queries, i as u32 + 1);
+        }
+    }
+
+    /// Fills every intermediate and output buffer with `value` (tests poison them with NaN so
+    /// that an element a kernel forgets to write cannot pass).
+    pub fn poison(&self, queue: &wgpu::Queue, value: f32) {
+        for (t, info) in self.tensors.iter().enumerate() {
+            if matches!(info.kind, TensorKind::Intermediate) {
+                let loc = self.locations[t].expect("located");
+                let words = (loc.size / 4) as usize;
+                queue.write_buffer(
+                    &self.buffers[loc.buffer],
+                    loc.offset,
+                    bytemuck::cast_slice(&vec![value; words]),
+                );
+            }
+        }
+    }
+
+    /// Writes the inputs, runs the graph, waits, and reads back `outputs`. A convenience for
+    /// tests and the command line; hosts use [`PreparedGraph::encode`].
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        inputs: &[(TensorId, &[f32])],
+        outputs: &[TensorId],
+    ) -> Result<Vec<Vec<f32>>> {
+        for (t, data) in inputs {
+            self.write_input(ctx.queue(), *t, data)?;
+        }
+        let mut encoder = ctx
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some(&self.label),
+            });
+        self.encode(&mut encoder);
+        self.read_back(ctx, encoder, outputs)
+    }
+
+    /// Reads back `outputs` after the work already recorded in `encoder`: copies, submits, waits.
+    pub fn read_back(
+        &self,
+        ctx: &GpuContext,
+        mut encoder: wgpu::CommandEncoder,
+        outputs: &[TensorId],
+    ) -> Result<Vec<Vec<f32>>> {
+        let device = ctx.device();
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let mut staging = Vec::with_capacity(outputs.len());
+        for &t in outputs {
+            let loc = self.dedicated(t, "read back")?;
+            let bytes = self.tensors[t.0].bytes();
+            let buf = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("dcirnet/readback"),
+                size: padded(bytes),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            encoder.copy_buffer_to_buffer(
+                &self.buffers[loc.buffer],
+                loc.offset,
+                &buf,
+                0,
+                padded(bytes),
+            );
+            staging.push((buf, bytes));
+        }
+        ctx.queue().submit([encoder.finish()]);
+        for (buf, _) in &staging {
+            buf.slice(..).map_async(wgpu::MapMode::Read, |_| {});
+        }
+        ctx.wait_idle()?;
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(gpu_err("running the graph")(e));
+        }
+        staging
+            .iter()
+            .map(|(buf, bytes)| {
+                let view = buf.slice(..).get_mapped_range().map_err(|e| Error::Gpu {
+                    action: "mapping a read-back buffer".into(),
+                    reason: e.to_string(),
+                })?;
+                let out = bytemuck::cast_slice::<u8, f32>(&view[..*bytes as usize]).to_vec();
+                Ok(out)
+            })
+            .collect()
+    }
+}

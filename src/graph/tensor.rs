@@ -1,0 +1,83 @@
+//! Tensors of a graph: shape, element type, layout and role.
+
+use std::sync::Arc;
+
+/// Handle of a tensor inside one [`Graph`](super::Graph).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct TensorId(pub(crate) usize);
+
+impl TensorId {
+    /// The index of the tensor in its graph.
+    pub fn index(self) -> usize {
+        self.0
+    }
+}
+
+/// Element type. The engine computes in f32 throughout (the refinement must, §1 of the spec).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum DType {
+    /// 32-bit float.
+    F32,
+}
+
+impl DType {
+    /// Bytes per element.
+    pub fn size(self) -> usize {
+        4
+    }
+}
+
+/// How the elements of a tensor are laid out. Every layout is dense and row-major over its shape;
+/// the variant says what the axes mean.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Layout {
+    /// A matrix or plain array: `[rows, cols]` or any shape.
+    RowMajor,
+    /// A feature map, channels last: `[H, W, C]` (tokens of a Swin stage are `[h·w, C]` in this order).
+    Hwc,
+    /// A weight re-laid out for the kernel that reads it (e.g. `[K, N]` for GEMM).
+    Packed,
+}
+
+/// What a tensor is for; decides where its memory comes from.
+#[derive(Clone, Debug)]
+pub enum TensorKind {
+    /// Written by the host before each run.
+    Input,
+    /// Constant data, uploaded once when the graph is prepared.
+    Weight(Arc<Vec<f32>>),
+    /// Produced and consumed inside the graph; its buffer is shared with others by liveness.
+    Intermediate,
+}
+
+/// Everything the graph knows about one tensor.
+#[derive(Clone, Debug)]
+pub struct TensorInfo {
+    /// A name for errors and reports.
+    pub name: String,
+    /// Shape, outermost first.
+    pub shape: Vec<usize>,
+    /// Element type.
+    pub dtype: DType,
+    /// Meaning of the axes.
+    pub layout: Layout,
+    /// Role.
+    pub kind: TensorKind,
+    /// Read back by the host after a run (gets a buffer of its own).
+    pub is_output: bool,
+}
+
+impl TensorInfo {
+    /// Number of elements.
+    pub fn len(&self) -> usize {
+        self.shape.iter().product()
+    }
+    /// Whether the tensor has no elements.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Size in bytes.
+    pub fn bytes(&self) -> u64 {
+        (self.len() * self.dtype.size()) as u64
+    }
+}

@@ -1,0 +1,21 @@
+//! # dcirnet
+//!
+//! DCIRNet depth completion for transparent and reflective objects, run on any GPU through
+//! wgpu and WGSL compute shaders.
+//!
+//! The crate is layered as the network is run:
+//! - [`context`]: adapter and device, the kernel profile, the pipeline cache;
+//! - [`shader`]: WGSL sources, snippets and variants (validated by naga);
+//! - [`graph`]: tensors, nodes, the memory plan and the recordable [`graph::PreparedGraph`];
+//! - [`ops`]: the kernels, one family per file; [`cpu`]: their CPU oracles.
+
+pub mod context;
+pub mod cpu;
+pub mod error;
+pub mod graph;
+pub mod ops;
+pub mod shader;
+
+pub use context::{ContextOptions, GpuContext, KernelProfile};
+pub use error::{Error, Result};
+pub use wgpu;

@@ -1,0 +1,22 @@
+//! The kernels, one Rust file per kernel family (and one WGSL file per family and profile in
+//! `shaders/`). Each op function adds a node to a [`Graph`](crate::graph::Graph) and returns the
+//! tensor it writes; each family lists its shader variants for validation.
+
+pub mod elementwise;
+pub mod gemm;
+pub mod layernorm;
+
+use crate::context::KernelProfile;
+use crate::shader::KernelKey;
+
+/// Every shader variant that the ops can ask for, for both profiles: the naga test validates
+/// each one.
+pub fn all_variants() -> Vec<KernelKey> {
+    let mut v = Vec::new();
+    for profile in KernelProfile::ALL {
+        v.extend(gemm::variants(profile));
+        v.extend(layernorm::variants(profile));
+    }
+    v.extend(elementwise::variants());
+    v
+}

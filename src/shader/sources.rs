@@ -1,0 +1,31 @@
+//! The WGSL sources, compiled into the library so that nothing is read from disk at run time.
+
+macro_rules! table {
+    ($($name:literal),* $(,)?) => {
+        &[$(($name, include_str!(concat!("../../shaders/", $name, ".wgsl")))),*]
+    };
+}
+
+/// Kernels: one file per kernel family and profile.
+const SHADERS: &[(&str, &str)] = table!["gemm_cpu", "gemm_gpu", "layernorm", "elementwise",];
+
+/// Snippets shared between kernels (`#import name`).
+const SNIPPETS: &[(&str, &str)] = table!["shared/gelu", "shared/epilogue", "shared/grid",];
+
+/// Names of every kernel source.
+pub fn shader_names() -> impl Iterator<Item = &'static str> {
+    SHADERS.iter().map(|(n, _)| *n)
+}
+
+/// The source of kernel `name`.
+pub fn shader_source(name: &str) -> Option<&'static str> {
+    SHADERS.iter().find(|(n, _)| *n == name).map(|(_, s)| *s)
+}
+
+/// The source of snippet `name` (without the `shared/` prefix).
+pub fn snippet_source(name: &str) -> Option<&'static str> {
+    SNIPPETS
+        .iter()
+        .find(|(n, _)| n.strip_prefix("shared/") == Some(name))
+        .map(|(_, s)| *s)
+}

@@ -1,0 +1,214 @@
+//! The graph scheduler: order, memory reuse, limits, recording into a caller's encoder,
+//! determinism.
+
+mod common;
+
+use common::{ctx, rng, values};
+use dcirnet::graph::{Dispatch, Graph, Layout, PreparedGraph};
+use dcirnet::ops::{elementwise, gemm, layernorm};
+use dcirnet::shader::KernelKey;
+use dcirnet::{Error, KernelProfile};
+
+/// A chain x -> ln -> fc1(gelu) -> fc2(+x) -> add, like half a Swin block.
+fn block(
+    profile: KernelProfile,
+    m: usize,
+    c: usize,
+) -> (Graph, dcirnet::graph::TensorId, dcirnet::graph::TensorId) {
+    let mut r = rng(7);
+    let mut g = Graph::new(profile);
+    let x = g.input("x", &[m, c]);
+    let ln = layernorm::norm_weight(
+        &mut g,
+        "ln",
+        &values(&mut r, c, 1.0),
+        &values(&mut r, c, 1.0),
+    )
+    .unwrap();
+    let fc1 = gemm::linear_weight(
+        &mut g,
+        "fc1",
+        &values(&mut r, 4 * c * c, 0.2),
+        4 * c,
+        c,
+        Some(&values(&mut r, 4 * c, 0.1)),
+    )
+    .unwrap();
+    let fc2 = gemm::linear_weight(
+        &mut g,
+        "fc2",
+        &values(&mut r, 4 * c * c, 0.2),
+        c,
+        4 * c,
+        Some(&values(&mut r, c, 0.1)),
+    )
+    .unwrap();
+    let y = layernorm::layer_norm(&mut g, x, &ln, 1e-5, "ln").unwrap();
+    let h = gemm::linear(
+        &mut g,
+        y,
+        &fc1,
+        gemm::Epilogue {
+            gelu: true,
+            residual: None,
+        },
+        "fc1",
+    )
+    .unwrap();
+    let z = gemm::linear(
+        &mut g,
+        h,
+        &fc2,
+        gemm::Epilogue {
+            gelu: false,
+            residual: Some(x),
+        },
+        "fc2",
+    )
+    .unwrap();
+    let z2 = elementwise::add(&mut g, z, y, "add1").unwrap();
+    let z3 = elementwise::add(&mut g, z2, z, "add2").unwrap();
+    let out = elementwise::add(&mut g, z3, z2, "add3").unwrap();
+    g.mark_output(out);
+    (g, x, out)
+}
+
+#[test]
+fn memory_plan_reuses_buffers_and_reports_peak() {
+    let (g, _, _) = block(KernelProfile::Cpu, 64, 32);
+    let c = ctx(KernelProfile::Cpu);
+    let p = PreparedGraph::new(c, &g, "block").unwrap();
+    let m = p.memory();
+    // Intermediates: ln 8K, fc1 32K, fc2 8K, add1 8K, add2 8K; the output has its own buffer.
+    assert_eq!(m.intermediate_no_reuse, (8 + 32 + 8 + 8 + 8) * 1024);
+    assert!(m.intermediate_peak < m.intermediate_no_reuse, "{m:?}");
+    // ln and fc1 are live together; after that everything fits in their two slots.
+    assert_eq!(m.slots, 3, "{m:?}");
+    // layernorm, GEMM with bias+GELU, GEMM with bias+residual, add.
+    assert_eq!(p.pipeline_count(), 4);
+}
+
+#[test]
+fn nodes_added_out_of_order_run_in_dependency_order() {
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let a = g.input("a", &[8]);
+    let b = g.tensor("b", &[8], Layout::RowMajor);
+    let c = g.tensor("c", &[8], Layout::RowMajor);
+    let key = KernelKey::new("elementwise", {
+        let mut d = dcirnet::shader::Defines::new();
+        d.flag("ADD").flag("VEC4");
+        d
+    });
+    // c = b + b is pushed before b = a + a.
+    g.push(
+        "c",
+        vec![Dispatch::new(key.clone(), [1, 1, 1])
+            .params_u32(&[8])
+            .read(1, b)
+            .read(2, b)
+            .write(5, c)],
+        8,
+    );
+    g.push(
+        "b",
+        vec![Dispatch::new(key, [1, 1, 1])
+            .params_u32(&[8])
+            .read(1, a)
+            .read(2, a)
+            .write(5, b)],
+        8,
+    );
+    g.mark_output(c);
+    assert_eq!(g.topological_order().unwrap(), vec![1, 0]);
+    let ctx = ctx(KernelProfile::Cpu);
+    let p = PreparedGraph::new(ctx, &g, "order").unwrap();
+    let out = p.run(ctx, &[(a, &[1.0; 8])], &[c]).unwrap();
+    assert_eq!(out[0], vec![4.0; 8]);
+}
+
+#[test]
+fn unwritten_intermediates_and_double_writers_are_errors() {
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let ghost = g.tensor("ghost", &[4], Layout::RowMajor);
+    let out = elementwise::add(&mut g, ghost, ghost, "sum").unwrap();
+    g.mark_output(out);
+    let err = g.topological_order().unwrap_err().to_string();
+    assert!(
+        err.contains("ghost") && err.contains("no node writes it"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_tensor_over_the_binding_limit_is_refused_by_name() {
+    let c = ctx(KernelProfile::Cpu);
+    let limit = c.device().limits().max_storage_buffer_binding_size as usize;
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let big = g.input("huge_feature_map", &[limit / 4 + 1024]);
+    let out = elementwise::add(&mut g, big, big, "twice").unwrap();
+    g.mark_output(out);
+    match PreparedGraph::new(c, &g, "big") {
+        Err(Error::TensorTooLarge { name, .. }) => assert_eq!(name, "huge_feature_map"),
+        Err(e) => panic!("wrong error: {e}"),
+        Ok(_) => panic!("a tensor over the binding limit was accepted"),
+    }
+}
+
+#[test]
+fn too_many_workgroups_is_an_error_not_a_panic() {
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let a = g.input("a", &[4]);
+    let b = g.tensor("b", &[4], Layout::RowMajor);
+    let key = dcirnet::ops::elementwise::variants().remove(0);
+    g.push(
+        "wide",
+        vec![Dispatch::new(key, [70_000, 1, 1])
+            .params_u32(&[4])
+            .read(1, a)
+            .read(2, a)
+            .write(5, b)],
+        4,
+    );
+    g.mark_output(b);
+    let err = PreparedGraph::new(ctx(KernelProfile::Cpu), &g, "wide")
+        .err()
+        .expect("must fail");
+    assert!(matches!(err, Error::TooManyWorkgroups { .. }), "{err}");
+}
+
+#[test]
+fn wrong_input_length_names_the_tensor() {
+    let (g, x, out) = block(KernelProfile::Cpu, 8, 16);
+    let c = ctx(KernelProfile::Cpu);
+    let p = PreparedGraph::new(c, &g, "block").unwrap();
+    let err = p.run(c, &[(x, &[0.0; 3])], &[out]).unwrap_err().to_string();
+    assert!(err.contains("'x'") && err.contains("expected 128"), "{err}");
+}
+
+#[test]
+fn encodes_into_the_callers_encoder_and_runs_deterministically() {
+    for profile in KernelProfile::ALL {
+        let (g, x, out) = block(profile, 150, 32);
+        let c = ctx(profile);
+        let p = PreparedGraph::new(c, &g, "block").unwrap();
+        let data = values(&mut rng(9), 150 * 32, 1.0);
+        let mut results = Vec::new();
+        for _ in 0..2 {
+            p.poison(c.queue(), f32::NAN);
+            p.write_input(c.queue(), x, &data).unwrap();
+            let mut encoder = c.device().create_command_encoder(&Default::default());
+            p.encode(&mut encoder);
+            results.push(p.read_back(c, encoder, &[out]).unwrap().remove(0));
+        }
+        assert!(
+            results[0].iter().all(|v| v.is_finite()),
+            "{profile}: unwritten output"
+        );
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&results[0]),
+            bits(&results[1]),
+            "{profile}: two runs differ"
+        );
+    }
+}

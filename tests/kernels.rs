@@ -1,0 +1,201 @@
+//! Every kernel against its CPU reference, on random shapes (sizes that are multiples of no tile
+//! included) and random values, in both kernel profiles, with outputs poisoned (NaN) before each
+//! run so that an element a kernel forgets to write fails.
+//!
+//! Metric: max |gpu − ref| / max(max |ref|, 1e-30) <= 1e-5 (f32 kernels, f64 references).
+
+mod common;
+
+use common::{assert_close, ctx, rng, size, values};
+use dcirnet::graph::{Graph, PreparedGraph};
+use dcirnet::ops::{elementwise, gemm, layernorm};
+use dcirnet::{cpu, KernelProfile};
+
+const TOL: f64 = 1e-5;
+
+fn run(
+    profile: KernelProfile,
+    g: &Graph,
+    inputs: &[(dcirnet::graph::TensorId, &[f32])],
+    out: dcirnet::graph::TensorId,
+) -> Vec<f32> {
+    let c = ctx(profile);
+    let prepared = PreparedGraph::new(c, g, "test").expect("prepare");
+    prepared.poison(c.queue(), f32::NAN);
+    prepared.run(c, inputs, &[out]).expect("run").remove(0)
+}
+
+struct GemmCase {
+    m: usize,
+    k: usize,
+    n: usize,
+    bias: bool,
+    gelu: bool,
+    residual: bool,
+}
+
+fn check_gemm(profile: KernelProfile, case: &GemmCase, salt: u64) {
+    let mut r = rng(salt);
+    let GemmCase { m, k, n, .. } = *case;
+    let a = values(&mut r, m * k, 1.0);
+    let w = values(&mut r, n * k, 0.5);
+    let b = values(&mut r, n, 1.0);
+    let res = values(&mut r, m * n, 1.0);
+    let mut g = Graph::new(profile);
+    let ta = g.input("a", &[m, k]);
+    let tr = g.input("residual", &[m, n]);
+    let lw = gemm::linear_weight(&mut g, "fc", &w, n, k, case.bias.then_some(&b[..])).unwrap();
+    let epi = gemm::Epilogue {
+        gelu: case.gelu,
+        residual: case.residual.then_some(tr),
+    };
+    let out = gemm::linear(&mut g, ta, &lw, epi, "fc").unwrap();
+    g.mark_output(out);
+    let mut inputs: Vec<(dcirnet::graph::TensorId, &[f32])> = vec![(ta, &a)];
+    if case.residual {
+        inputs.push((tr, &res));
+    }
+    let got = run(profile, &g, &inputs, out);
+    let want = cpu::gemm::linear(
+        &a,
+        &w,
+        case.bias.then_some(&b[..]),
+        case.gelu,
+        case.residual.then_some(&res[..]),
+        (m, k, n),
+    );
+    assert_close(
+        &got,
+        &want,
+        TOL,
+        &format!(
+            "{profile} gemm m={m} k={k} n={n} bias={} gelu={} residual={}",
+            case.bias, case.gelu, case.residual
+        ),
+    );
+}
+
+/// Shapes chosen at random around the flags each case needs: K and N multiples of 4 or not.
+fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
+    let mut r = rng(1 + profile as u64);
+    let four = |r: &mut rand::rngs::SmallRng, lo, hi| size(r, lo, hi) * 4;
+    let mut cases = vec![
+        // The Swin MLP shape class: K, N multiples of 4, all of the epilogue.
+        GemmCase {
+            m: size(&mut r, 97, 211),
+            k: four(&mut r, 8, 40),
+            n: four(&mut r, 5, 40),
+            bias: true,
+            gelu: true,
+            residual: true,
+        },
+        // K and N not multiples of 4, bias only.
+        GemmCase {
+            m: size(&mut r, 1, 130),
+            k: size(&mut r, 1, 60) * 4 + 3,
+            n: size(&mut r, 1, 40) * 4 + 1,
+            bias: true,
+            gelu: false,
+            residual: false,
+        },
+        // K a multiple of 4, N not; residual only.
+        GemmCase {
+            m: size(&mut r, 25, 99),
+            k: four(&mut r, 1, 30),
+            n: size(&mut r, 1, 30) * 4 + 2,
+            bias: false,
+            gelu: false,
+            residual: true,
+        },
+        // A single row and a single column.
+        GemmCase {
+            m: 1,
+            k: 4 * size(&mut r, 1, 16) + 1,
+            n: 1,
+            bias: false,
+            gelu: false,
+            residual: false,
+        },
+    ];
+    if profile == KernelProfile::Cpu {
+        // A long K (Swin-T fc2 is 1536 deep) checks accumulation.
+        cases.push(GemmCase {
+            m: 49,
+            k: 1536,
+            n: 96,
+            bias: true,
+            gelu: false,
+            residual: true,
+        });
+    }
+    cases
+}
+
+#[test]
+fn gemm_cpu_profile_matches_reference() {
+    for (i, case) in gemm_cases(KernelProfile::Cpu).iter().enumerate() {
+        check_gemm(KernelProfile::Cpu, case, 100 + i as u64);
+    }
+}
+
+#[test]
+fn gemm_gpu_profile_matches_reference() {
+    for (i, case) in gemm_cases(KernelProfile::Gpu).iter().enumerate() {
+        check_gemm(KernelProfile::Gpu, case, 200 + i as u64);
+    }
+}
+
+fn check_layernorm(profile: KernelProfile, rows: usize, c: usize, salt: u64) {
+    let mut r = rng(salt);
+    // An offset mean checks that the variance is taken about the mean (two-pass).
+    let x: Vec<f32> = values(&mut r, rows * c, 2.0)
+        .iter()
+        .map(|v| v + 3.0)
+        .collect();
+    let gamma = values(&mut r, c, 1.5);
+    let beta = values(&mut r, c, 0.5);
+    let mut g = Graph::new(profile);
+    let tx = g.input("x", &[rows, c]);
+    let w = layernorm::norm_weight(&mut g, "ln", &gamma, &beta).unwrap();
+    let out = layernorm::layer_norm(&mut g, tx, &w, layernorm::EPS, "ln").unwrap();
+    g.mark_output(out);
+    let got = run(profile, &g, &[(tx, &x)], out);
+    let want = cpu::layernorm::layer_norm(&x, &gamma, &beta, c, layernorm::EPS);
+    assert_close(
+        &got,
+        &want,
+        TOL,
+        &format!("{profile} layernorm rows={rows} c={c}"),
+    );
+}
+
+#[test]
+fn layernorm_matches_reference_in_both_profiles() {
+    for profile in KernelProfile::ALL {
+        let mut r = rng(300 + profile as u64);
+        check_layernorm(profile, size(&mut r, 1, 300), 4 * size(&mut r, 1, 200), 310);
+        check_layernorm(
+            profile,
+            size(&mut r, 65, 300),
+            4 * size(&mut r, 1, 50) + 3,
+            311,
+        );
+        check_layernorm(profile, 3136, 96, 312);
+    }
+}
+
+#[test]
+fn add_matches_reference() {
+    let mut r = rng(400);
+    for n in [4 * size(&mut r, 1, 5000), 4 * size(&mut r, 1, 5000) + 1, 1] {
+        let a = values(&mut r, n, 1.0);
+        let b = values(&mut r, n, 1.0);
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let ta = g.input("a", &[n]);
+        let tb = g.input("b", &[n]);
+        let out = elementwise::add(&mut g, ta, tb, "add").unwrap();
+        g.mark_output(out);
+        let got = run(KernelProfile::Cpu, &g, &[(ta, &a), (tb, &b)], out);
+        assert_close(&got, &cpu::add(&a, &b), 0.0, &format!("add n={n}"));
+    }
+}

@@ -1,0 +1,134 @@
+//! GEMM throughput of both kernel profiles against a CPU sgemm on the same machine.
+
+use dcirnet::graph::{Graph, PreparedGraph};
+use dcirnet::ops::gemm;
+use dcirnet::{GpuContext, KernelProfile};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use std::time::{Duration, Instant};
+
+/// M×K×N: the Swin-T shapes of issue 2 (qkv, fc1 and fc2 of stage 0, qkv of stage 1, fc1 of
+/// stage 2) and the square reference.
+pub const SHAPES: &[(usize, usize, usize)] = &[
+    (3136, 96, 288),
+    (3136, 96, 384),
+    (3136, 384, 96),
+    (784, 192, 576),
+    (196, 384, 1536),
+    (1024, 1024, 1024),
+];
+
+fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+/// Seconds per GEMM on the GPU: the graph is encoded `reps` times into one submission.
+fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Result<f64, String> {
+    let mut rng = SmallRng::seed_from_u64(1);
+    let mut g = Graph::new(ctx.profile());
+    let a = g.input("a", &[m, k]);
+    let w = gemm::linear_weight(&mut g, "w", &random(n * k, &mut rng), n, k, None)
+        .map_err(|e| e.to_string())?;
+    let c =
+        gemm::linear(&mut g, a, &w, gemm::Epilogue::default(), "c").map_err(|e| e.to_string())?;
+    g.mark_output(c);
+    let p = PreparedGraph::new(ctx, &g, "bench").map_err(|e| e.to_string())?;
+    p.write_input(ctx.queue(), a, &random(m * k, &mut rng))
+        .map_err(|e| e.to_string())?;
+    let run = |reps: usize| -> Result<f64, String> {
+        let mut enc = ctx.device().create_command_encoder(&Default::default());
+        for _ in 0..reps {
+            p.encode(&mut enc);
+        }
+        let t = Instant::now();
+        ctx.queue().submit([enc.finish()]);
+        ctx.wait_idle().map_err(|e| e.to_string())?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let jit = run(1)?; // the first dispatch compiles the shader
+    eprintln!("  {} {m}x{k}x{n}: first dispatch {jit:.2} s", ctx.profile());
+    let once = run(1)?;
+    let reps = ((min.as_secs_f64() / once.max(1e-6)) as usize).clamp(1, 1000);
+    Ok(run(reps)? / reps as f64)
+}
+
+fn time_sgemm(m: usize, k: usize, n: usize, min: Duration) -> f64 {
+    let mut rng = SmallRng::seed_from_u64(2);
+    let a = random(m * k, &mut rng);
+    let b = random(k * n, &mut rng);
+    let c = vec![0.0f32; m * n];
+    let once = || {
+        let t = Instant::now();
+        // SAFETY: the slices hold m*k, k*n and m*n elements with the row strides given.
+        unsafe {
+            matrixmultiply::sgemm(
+                m,
+                k,
+                n,
+                1.0,
+                a.as_ptr(),
+                k as isize,
+                1,
+                b.as_ptr(),
+                n as isize,
+                1,
+                0.0,
+                c.as_ptr() as *mut f32,
+                n as isize,
+                1,
+            );
+        }
+        t.elapsed().as_secs_f64()
+    };
+    once();
+    let first = once();
+    let reps = ((min.as_secs_f64() / first.max(1e-6)) as usize).clamp(1, 1000);
+    (0..reps).map(|_| once()).sum::<f64>() / reps as f64
+}
+
+/// Runs the benchmark and prints the table.
+pub fn run(args: &[String]) -> Result<(), String> {
+    let profiles: Vec<KernelProfile> = match crate::flag(args, "--profile").unwrap_or("both") {
+        "both" => KernelProfile::ALL.to_vec(),
+        p => vec![p.parse()?],
+    };
+    let min = Duration::from_secs_f64(
+        crate::flag(args, "--min-seconds")
+            .unwrap_or("1")
+            .parse()
+            .map_err(|_| "bad --min-seconds")?,
+    );
+    let base = GpuContext::new().map_err(|e| e.to_string())?;
+    println!("adapter: {}", base.adapter_summary());
+    println!(
+        "sgemm: matrixmultiply 0.3 (threading), {} threads",
+        std::env::var("MATMUL_NUM_THREADS").unwrap_or_else(|_| "default".into())
+    );
+    let mut header = format!("{:>18} {:>8}", "M x K x N", "GFLOP");
+    for p in &profiles {
+        header += &format!(" {:>12}", format!("{p} GFLOP/s"));
+    }
+    header += &format!(" {:>14} {:>12}", "sgemm GFLOP/s", "cpu/sgemm");
+    println!("{header}");
+    let ctxs: Vec<GpuContext> = profiles.iter().map(|&p| base.with_profile(p)).collect();
+    for &(m, k, n) in SHAPES {
+        let flop = 2.0 * (m * k * n) as f64;
+        let mut line = format!("{:>18} {:>8.3}", format!("{m}x{k}x{n}"), flop / 1e9);
+        let mut cpu_rate = None;
+        for (p, ctx) in profiles.iter().zip(&ctxs) {
+            let rate = flop / time_gpu(ctx, m, k, n, min)? / 1e9;
+            if *p == KernelProfile::Cpu {
+                cpu_rate = Some(rate);
+            }
+            line += &format!(" {rate:>12.2}");
+        }
+        let s = flop / time_sgemm(m, k, n, min) / 1e9;
+        line += &format!(" {s:>14.2}");
+        line += &match cpu_rate {
+            Some(r) => format!(" {:>12.3}", r / s),
+            None => format!(" {:>12}", "-"),
+        };
+        println!("{line}");
+    }
+    Ok(())
+}
