@@ -4,18 +4,41 @@
 // share rows or columns measured faster here than a linear numbering of blocks).
 // Flags: AVEC4 (K a multiple of 4: A read as vec4 along K), CVEC4 (N a multiple of 4), and the
 // epilogue flags. Defines: TM (rows per invocation).
+// IM2COL: A is read as an implicit-GEMM convolution (snippet im2col): the K loop runs over the
+// taps, and inside a tap over the input channels, so each row's source pixel is found once per
+// tap; with AVEC4 the channels are read as vec4. RESAMPLE (with IM2COL): the input is read
+// through a bilinear resize.
 #import epilogue
+#ifdef IM2COL
+#import im2col
+#endif
 
 #ifdef AVEC4
 @group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
+alias AV = vec4<f32>;
 #else
 @group(0) @binding(1) var<storage, read> a: array<f32>;
+alias AV = f32;
 #endif
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 #ifdef CVEC4
 @group(0) @binding(5) var<storage, read_write> c: array<vec4<f32>>;
 #else
 @group(0) @binding(5) var<storage, read_write> c: array<f32>;
+#endif
+
+#ifdef IM2COL
+fn a_load(s: ASrc, kk: u32) -> AV {
+    let i = s.base + kk;
+#ifdef RESAMPLE
+    let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
+    let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
+    let v = (1.0 - s.ly) * top + s.ly * bottom;
+#else
+    let v = a[i];
+#endif
+    return select(AV(0.0), v, s.on);
+}
 #endif
 
 @compute @workgroup_size(4, 4, 1)
@@ -27,51 +50,76 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     }
     let ldb4 = p.ldb / 4u;
     let cb = col0 / 4u;
-    // Rows past M re-read the last row; their results are never stored.
 #ifdef AVEC4
     let kq = p.k / 4u;
+#else
+    let kq = p.k;
+#endif
+    // Rows past M re-read the last row; their results are never stored.
+#ifdef IM2COL
+#for I in 0..TM
+    let o${I} = conv_origin(min(row0 + ${I}u, p.m - 1u));
+#endfor
+    let ntaps = p.ntaps;
+#else
 #for I in 0..TM
     let ra${I} = min(row0 + ${I}u, p.m - 1u) * kq;
 #endfor
-#else
-#for I in 0..TM
-    let ra${I} = min(row0 + ${I}u, p.m - 1u) * p.k;
-#endfor
+    let ntaps = 1u;
 #endif
 #for I in 0..TM
 #for J in 0..4
     var acc${I}_${J} = vec4<f32>(0.0);
 #endfor
 #endfor
+    for (var tap = 0u; tap < ntaps; tap++) {
+#ifdef IM2COL
+        let t = tap_offset(tap);
+#for I in 0..TM
+        let s${I} = conv_source(o${I}, t);
+#endfor
+        let brow = tap * p.b_tap + p.b_off;
+#else
+        let brow = 0u;
+#endif
 #ifdef AVEC4
-    for (var kk = 0u; kk < kq; kk++) {
-        let bb = kk * 4u * ldb4 + cb;
+        for (var kk = 0u; kk < kq; kk++) {
+            let bb = (brow + kk * 4u) * ldb4 + cb;
 #for R in 0..4
 #for J in 0..4
-        let b${R}_${J} = b[bb + ${R}u * ldb4 + ${J}u];
+            let b${R}_${J} = b[bb + ${R}u * ldb4 + ${J}u];
 #endfor
 #endfor
 #for I in 0..TM
-        let a${I} = a[ra${I} + kk];
-#for J in 0..4
-        acc${I}_${J} += a${I}.x * b0_${J} + a${I}.y * b1_${J} + a${I}.z * b2_${J} + a${I}.w * b3_${J};
-#endfor
-#endfor
-    }
+#ifdef IM2COL
+            let a${I} = a_load(s${I}, kk);
 #else
-    for (var kk = 0u; kk < p.k; kk++) {
-        let bb = kk * ldb4 + cb;
+            let a${I} = a[ra${I} + kk];
+#endif
 #for J in 0..4
-        let b${J} = b[bb + ${J}u];
+            acc${I}_${J} += a${I}.x * b0_${J} + a${I}.y * b1_${J} + a${I}.z * b2_${J} + a${I}.w * b3_${J};
+#endfor
+#endfor
+        }
+#else
+        for (var kk = 0u; kk < kq; kk++) {
+            let bb = (brow + kk) * ldb4 + cb;
+#for J in 0..4
+            let b${J} = b[bb + ${J}u];
 #endfor
 #for I in 0..TM
-        let a${I} = a[ra${I} + kk];
-#for J in 0..4
-        acc${I}_${J} += a${I} * b${J};
-#endfor
-#endfor
-    }
+#ifdef IM2COL
+            let a${I} = a_load(s${I}, kk);
+#else
+            let a${I} = a[ra${I} + kk];
 #endif
+#for J in 0..4
+            acc${I}_${J} += a${I} * b${J};
+#endfor
+#endfor
+        }
+#endif
+    }
 #for I in 0..TM
     if (row0 + ${I}u < p.m) {
         let row = row0 + ${I}u;
@@ -87,12 +135,21 @@ fn store4(row: u32, col: u32, v: vec4<f32>) {
         return;
     }
 #ifdef CVEC4
-    c[(row * p.n + col) / 4u] = epilogue4(v, row, col);
+    let i = (row * p.n + col) / 4u;
+    var x = v;
+    if (p.accum != 0u) {
+        x += c[i];
+    }
+    c[i] = epilogue4(x, row, col);
 #else
     let base = row * p.n + col;
     for (var j = 0u; j < 4u; j++) {
         if (col + j < p.n) {
-            c[base + j] = epilogue(v[j], row, col + j);
+            var x = v[j];
+            if (p.accum != 0u) {
+                x += c[base + j];
+            }
+            c[base + j] = epilogue(x, row, col + j);
         }
     }
 #endif

@@ -1,7 +1,12 @@
 // C[M,N] = epilogue(A[M,K] · B[K,N]) for real GPUs: 64x64 tiles of C per workgroup, 16-deep
 // K slices staged in workgroup memory, each of the 256 invocations owning a 4x4 block.
 // Any M, N, K: loads outside the matrices read zero.
+// IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
+// RESAMPLE (with IM2COL): through a bilinear resize of the input.
 #import epilogue
+#ifdef IM2COL
+#import im2col
+#endif
 
 @group(0) @binding(1) var<storage, read> a: array<f32>;
 @group(0) @binding(2) var<storage, read> b: array<f32>;
@@ -10,13 +15,53 @@
 var<workgroup> a_tile: array<array<f32, 64>, 16>;
 var<workgroup> b_tile: array<array<f32, 64>, 16>;
 
+// The depth of the GEMM: every tap's channels for a convolution.
+fn k_total() -> u32 {
+#ifdef IM2COL
+    return p.ntaps * p.k;
+#else
+    return p.k;
+#endif
+}
+
+// A[row, kk] for row < m and kk < k_total().
+fn load_a(row: u32, kk: u32) -> f32 {
+#ifdef IM2COL
+    let tap = kk / p.k;
+    let ci = kk - tap * p.k;
+    let s = conv_source(conv_origin(row), tap_offset(tap));
+    let i = s.base + ci;
+#ifdef RESAMPLE
+    let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
+    let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
+    let v = (1.0 - s.ly) * top + s.ly * bottom;
+#else
+    let v = a[i];
+#endif
+    return select(0.0, v, s.on);
+#else
+    return a[row * p.k + kk];
+#endif
+}
+
+// The row of B that multiplies A column kk.
+fn b_row(kk: u32) -> u32 {
+#ifdef IM2COL
+    let tap = kk / p.k;
+    return tap * p.b_tap + p.b_off + (kk - tap * p.k);
+#else
+    return kk;
+#endif
+}
+
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let row0 = wid.y * 64u;
     let col0 = wid.x * 64u;
     let lin = lid.y * 16u + lid.x;
+    let kt = k_total();
     var acc: array<array<f32, 4>, 4>;
-    for (var k0 = 0u; k0 < p.k; k0 += 16u) {
+    for (var k0 = 0u; k0 < kt; k0 += 16u) {
         for (var i = 0u; i < 4u; i++) {
             let e = lin + 256u * i;
             let r = e / 16u;
@@ -24,8 +69,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
             let gr = row0 + r;
             let gk = k0 + kk;
             var v = 0.0;
-            if (gr < p.m && gk < p.k) {
-                v = a[gr * p.k + gk];
+            if (gr < p.m && gk < kt) {
+                v = load_a(gr, gk);
             }
             a_tile[kk][r] = v;
             let bk = e / 64u;
@@ -33,8 +78,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
             let gbk = k0 + bk;
             let gc = col0 + bc;
             var w = 0.0;
-            if (gbk < p.k && gc < p.n) {
-                w = b[gbk * p.ldb + gc];
+            if (gbk < kt && gc < p.n) {
+                w = b[b_row(gbk) * p.ldb + gc];
             }
             b_tile[bk][bc] = w;
         }
@@ -59,7 +104,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
         for (var j = 0u; j < 4u; j++) {
             let col = col0 + lid.x * 4u + j;
             if (row < p.m && col < p.n) {
-                c[row * p.n + col] = epilogue(acc[i][j], row, col);
+                var x = acc[i][j];
+                if (p.accum != 0u) {
+                    x += c[row * p.n + col];
+                }
+                c[row * p.n + col] = epilogue(x, row, col);
             }
         }
     }

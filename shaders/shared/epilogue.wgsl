@@ -1,6 +1,8 @@
-// The GEMM epilogue, applied to each output before it is stored: bias, exact GELU, then a
-// residual add (out = act(a·b + bias) + residual). Flags: BIAS, GELU, RESIDUAL; with CVEC4 the
-// residual is read as vec4 (n a multiple of 4).
+// The GEMM epilogue, applied to each output before it is stored: bias, an activation (exact
+// GELU, ReLU or SiLU), then a residual add (out = act(a·b + bias) + residual). Flags: BIAS, one
+// of GELU / RELU / SILU, RESIDUAL; with CVEC4 the residual is read as vec4 (n a multiple of 4).
+// When `p.accum` is set the kernel adds the value already in C before the epilogue (a conv over
+// several inputs runs one dispatch per input, the last one with the epilogue).
 //
 // Bindings shared by every GEMM kernel: 0 params, 1 A, 2 B, 3 bias, 4 residual, 5 C.
 #import gelu
@@ -8,9 +10,34 @@
 struct GemmParams {
     m: u32,
     n: u32,
+    // Plain GEMM: the depth K. Convolutions (IM2COL): channels of this input per tap.
     k: u32,
     // Row stride of B in floats (a multiple of 16: weights are padded at load).
     ldb: u32,
+    // Convolution geometry (IM2COL). Row r of C is output pixel (r / out_w, r % out_w); the A
+    // value of (pixel, tap, ci) is input pixel (oy·stride − pad + ky, ox·stride − pad + kx) of the
+    // conv's in_h × in_w grid, channel ci, zero outside the grid.
+    in_h: u32,
+    in_w: u32,
+    out_w: u32,
+    kw: u32,
+    ntaps: u32,
+    stride: u32,
+    pad: u32,
+    // B row of (tap, ci) is tap·b_tap + b_off + ci (b_tap: the weight's input channels per tap).
+    b_tap: u32,
+    // The input tensor: pixel stride and channel offset, in floats (multiples of 4 with AVEC4).
+    x_stride: u32,
+    x_off: u32,
+    // Non-zero: add the value already in C (see above).
+    accum: u32,
+    // RESAMPLE: the input is src_h × src_w, read through a bilinear resize (align_corners=False)
+    // to in_h × in_w; scale = src / in, as PyTorch computes it in f32.
+    src_h: u32,
+    src_w: u32,
+    scale_y: f32,
+    scale_x: f32,
+    b_off: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: GemmParams;
@@ -25,14 +52,28 @@ struct GemmParams {
 #endif
 #endif
 
+fn activate(x: f32) -> f32 {
+#ifdef GELU
+    return gelu(x);
+#else
+#ifdef RELU
+    return max(x, 0.0);
+#else
+#ifdef SILU
+    return x / (1.0 + exp(-x));
+#else
+    return x;
+#endif
+#endif
+#endif
+}
+
 fn epilogue(acc: f32, row: u32, col: u32) -> f32 {
     var x = acc;
 #ifdef BIAS
     x += bias[col];
 #endif
-#ifdef GELU
-    x = gelu(x);
-#endif
+    x = activate(x);
 #ifdef RESIDUAL
 #ifdef CVEC4
     x += residual[(row * p.n + col) / 4u][col % 4u];
@@ -48,9 +89,7 @@ fn epilogue4(acc: vec4<f32>, row: u32, col: u32) -> vec4<f32> {
 #ifdef BIAS
     x += vec4<f32>(bias[col], bias[col + 1u], bias[col + 2u], bias[col + 3u]);
 #endif
-#ifdef GELU
-    x = vec4<f32>(gelu(x.x), gelu(x.y), gelu(x.z), gelu(x.w));
-#endif
+    x = vec4<f32>(activate(x.x), activate(x.y), activate(x.z), activate(x.w));
 #ifdef RESIDUAL
 #ifdef CVEC4
     x += residual[(row * p.n + col) / 4u];

@@ -49,6 +49,9 @@ pub struct PreparedGraph {
 
 const WEIGHT_CHUNK: u64 = 256 << 20;
 
+/// Bytes of parameters a dispatch may have (WebGPU's default uniform offset alignment).
+pub const PARAM_SLOT: u64 = 256;
+
 fn align_up(x: u64, a: u64) -> u64 {
     x.div_ceil(a) * a
 }
@@ -197,8 +200,12 @@ impl PreparedGraph {
             buffers.push(buffer);
         }
 
-        // Parameter blocks: one uniform buffer, one aligned slot per dispatch.
-        let ualign = limits.min_uniform_buffer_offset_alignment as u64;
+        // Parameter blocks: one uniform buffer, one slot of PARAM_SLOT bytes (or the device's
+        // offset alignment, if larger) per dispatch.
+        let ualign = align_up(
+            PARAM_SLOT,
+            limits.min_uniform_buffer_offset_alignment as u64,
+        );
         let all: Vec<(usize, &super::Dispatch)> = order
             .iter()
             .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))

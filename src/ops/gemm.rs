@@ -68,6 +68,167 @@ pub struct Epilogue {
     pub residual: Option<TensorId>,
 }
 
+/// The activation of a GEMM or convolution epilogue (applied after the bias, before a residual).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Act {
+    /// Identity.
+    #[default]
+    None,
+    /// Exact-erf GELU.
+    Gelu,
+    /// `max(x, 0)`.
+    Relu,
+    /// `x·σ(x)`.
+    Silu,
+}
+
+impl Act {
+    /// Every activation, for variant lists.
+    pub const ALL: [Act; 4] = [Act::None, Act::Gelu, Act::Relu, Act::Silu];
+
+    fn flag(self) -> Option<&'static str> {
+        match self {
+            Act::None => None,
+            Act::Gelu => Some("GELU"),
+            Act::Relu => Some("RELU"),
+            Act::Silu => Some("SILU"),
+        }
+    }
+}
+
+/// How a GEMM kernel reads its A operand.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AMode {
+    /// A dense `[M, K]` matrix.
+    Matrix,
+    /// An implicit-GEMM convolution over a channels-last map (`IM2COL`).
+    Im2col,
+    /// The same, through a bilinear resize of the input (`IM2COL` + `RESAMPLE`).
+    Resample,
+}
+
+/// One GEMM kernel variant: everything that goes into its defines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Variant {
+    /// How A is read.
+    pub a: AMode,
+    /// A read as vec4 along K (CPU profile; needs K, or the conv's channels, strides and
+    /// offsets, to be multiples of 4).
+    pub avec4: bool,
+    /// C (and the residual) written as vec4 (CPU profile; N a multiple of 4).
+    pub cvec4: bool,
+    /// A bias vector is added.
+    pub bias: bool,
+    /// The activation.
+    pub act: Act,
+    /// A residual tensor is added last.
+    pub residual: bool,
+}
+
+impl Variant {
+    /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile).
+    pub fn key(&self, profile: KernelProfile) -> KernelKey {
+        let mut d = Defines::new();
+        d.flag_if("BIAS", self.bias)
+            .flag_if("RESIDUAL", self.residual)
+            .flag_if("IM2COL", self.a != AMode::Matrix)
+            .flag_if("RESAMPLE", self.a == AMode::Resample);
+        if let Some(f) = self.act.flag() {
+            d.flag(f);
+        }
+        match profile {
+            KernelProfile::Cpu => {
+                d.set("TM", CPU_TM as u32)
+                    .flag_if("AVEC4", self.avec4)
+                    .flag_if("CVEC4", self.cvec4);
+                KernelKey::new("gemm_cpu", d)
+            }
+            KernelProfile::Gpu => KernelKey::new("gemm_gpu", d),
+        }
+    }
+}
+
+/// The uniform block of every GEMM kernel (`GemmParams` in `shaders/shared/epilogue.wgsl`).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct GemmParams {
+    /// Rows of C.
+    pub m: u32,
+    /// Columns of C.
+    pub n: u32,
+    /// Plain GEMM: K. Convolution: input channels of this dispatch per tap.
+    pub k: u32,
+    /// Row stride of B.
+    pub ldb: u32,
+    /// Conv input grid rows.
+    pub in_h: u32,
+    /// Conv input grid columns.
+    pub in_w: u32,
+    /// Output columns.
+    pub out_w: u32,
+    /// Kernel width.
+    pub kw: u32,
+    /// Number of taps (kh·kw).
+    pub ntaps: u32,
+    /// Stride.
+    pub stride: u32,
+    /// Zero padding on each side.
+    pub pad: u32,
+    /// B rows per tap.
+    pub b_tap: u32,
+    /// Pixel stride of the input tensor, in floats.
+    pub x_stride: u32,
+    /// First channel read from the input tensor.
+    pub x_off: u32,
+    /// Add the value already in C.
+    pub accum: bool,
+    /// RESAMPLE source rows.
+    pub src_h: u32,
+    /// RESAMPLE source columns.
+    pub src_w: u32,
+    /// RESAMPLE `src_h / in_h` in f32.
+    pub scale_y: f32,
+    /// RESAMPLE `src_w / in_w` in f32.
+    pub scale_x: f32,
+    /// First B row of this dispatch's channels inside each tap.
+    pub b_off: u32,
+}
+
+impl GemmParams {
+    /// The 32-bit words of the uniform block, in declaration order.
+    pub fn words(&self) -> Vec<u32> {
+        vec![
+            self.m,
+            self.n,
+            self.k,
+            self.ldb,
+            self.in_h,
+            self.in_w,
+            self.out_w,
+            self.kw,
+            self.ntaps,
+            self.stride,
+            self.pad,
+            self.b_tap,
+            self.x_stride,
+            self.x_off,
+            self.accum as u32,
+            self.src_h,
+            self.src_w,
+            self.scale_y.to_bits(),
+            self.scale_x.to_bits(),
+            self.b_off,
+        ]
+    }
+}
+
+/// Workgroup counts of a GEMM kernel for C of `m × n`.
+pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
+    match profile {
+        KernelProfile::Cpu => [groups(n, 64), groups(m, 4 * CPU_TM), 1],
+        KernelProfile::Gpu => [groups(n, 64), groups(m, 64), 1],
+    }
+}
+
 /// The kernel variant for a GEMM of this shape and epilogue.
 pub fn kernel(
     profile: KernelProfile,
@@ -76,46 +237,42 @@ pub fn kernel(
     bias: bool,
     epilogue: &Epilogue,
 ) -> KernelKey {
-    let mut d = Defines::new();
-    d.flag_if("BIAS", bias)
-        .flag_if("GELU", epilogue.gelu)
-        .flag_if("RESIDUAL", epilogue.residual.is_some());
-    match profile {
-        KernelProfile::Cpu => {
-            d.set("TM", CPU_TM as u32)
-                .flag_if("AVEC4", k.is_multiple_of(4))
-                .flag_if("CVEC4", n.is_multiple_of(4));
-            KernelKey::new("gemm_cpu", d)
-        }
-        KernelProfile::Gpu => KernelKey::new("gemm_gpu", d),
+    Variant {
+        a: AMode::Matrix,
+        avec4: k.is_multiple_of(4),
+        cvec4: n.is_multiple_of(4),
+        bias,
+        act: if epilogue.gelu { Act::Gelu } else { Act::None },
+        residual: epilogue.residual.is_some(),
     }
+    .key(profile)
 }
 
-/// Every variant, for validation.
+/// Every variant, for validation: all A modes, vec4 flags, bias, activations and residual.
 pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
     let mut v = Vec::new();
-    for bits in 0..32u32 {
-        let (bias, gelu, res, kvec, nvec) = (
-            bits & 1 != 0,
-            bits & 2 != 0,
-            bits & 4 != 0,
-            bits & 8 != 0,
-            bits & 16 != 0,
-        );
-        if profile == KernelProfile::Gpu && (kvec || nvec) {
-            continue;
+    let vec_flags: &[(bool, bool)] = match profile {
+        KernelProfile::Cpu => &[(false, false), (false, true), (true, false), (true, true)],
+        KernelProfile::Gpu => &[(false, false)],
+    };
+    for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
+        for &(avec4, cvec4) in vec_flags {
+            for act in Act::ALL {
+                for bits in 0..4u32 {
+                    v.push(
+                        Variant {
+                            a,
+                            avec4,
+                            cvec4,
+                            bias: bits & 1 != 0,
+                            act,
+                            residual: bits & 2 != 0,
+                        }
+                        .key(profile),
+                    );
+                }
+            }
         }
-        let epi = Epilogue {
-            gelu,
-            residual: res.then_some(TensorId(0)),
-        };
-        v.push(kernel(
-            profile,
-            if kvec { 4 } else { 3 },
-            if nvec { 4 } else { 3 },
-            bias,
-            &epi,
-        ));
     }
     v
 }
@@ -152,12 +309,15 @@ pub fn linear(
     let ldb = g.shape(w.w)[1];
     let profile = g.profile();
     let key = kernel(profile, k, w.n, w.bias.is_some(), &epilogue);
-    let workgroups = match profile {
-        KernelProfile::Cpu => [groups(w.n, 64), groups(m, 4 * CPU_TM), 1],
-        KernelProfile::Gpu => [groups(w.n, 64), groups(m, 64), 1],
+    let params = GemmParams {
+        m: m as u32,
+        n: w.n as u32,
+        k: k as u32,
+        ldb: ldb as u32,
+        ..Default::default()
     };
-    let mut d = Dispatch::new(key, workgroups)
-        .params_u32(&[m as u32, w.n as u32, k as u32, ldb as u32])
+    let mut d = Dispatch::new(key, workgroups(profile, m, w.n))
+        .params_u32(&params.words())
         .read(1, a)
         .read(2, w.w);
     if let Some(b) = w.bias {

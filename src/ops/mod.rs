@@ -2,6 +2,7 @@
 //! `shaders/`). Each op function adds a node to a [`Graph`](crate::graph::Graph) and returns the
 //! tensor it writes; each family lists its shader variants for validation.
 
+pub mod conv;
 pub mod elementwise;
 pub mod gemm;
 pub mod layernorm;

@@ -10,7 +10,12 @@ macro_rules! table {
 const SHADERS: &[(&str, &str)] = table!["gemm_cpu", "gemm_gpu", "layernorm", "elementwise",];
 
 /// Snippets shared between kernels (`#import name`).
-const SNIPPETS: &[(&str, &str)] = table!["shared/gelu", "shared/epilogue", "shared/grid",];
+const SNIPPETS: &[(&str, &str)] = table![
+    "shared/gelu",
+    "shared/epilogue",
+    "shared/grid",
+    "shared/im2col",
+];
 
 /// Names of every kernel source.
 pub fn shader_names() -> impl Iterator<Item = &'static str> {

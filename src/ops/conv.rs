@@ -1,0 +1,483 @@
+//! Convolutions over channels-last maps `[H, W, C]` as implicit GEMMs: the GEMM kernels of
+//! [`super::gemm`] with their A operand read through the `IM2COL` hook (and `RESAMPLE`, a
+//! bilinear resize inside the A-read), so that the bias, activation and residual epilogue are
+//! shared with Linear layers.
+//!
+//! Weights are re-laid out once at load from PyTorch's `[Cout, Cin, kh, kw]` to B = `[kh·kw·Cin',
+//! ldb]` with row `(ky·kw + kx)·Cin' + ci` (Cin' = Cin with each input's channels padded as
+//! asked), BatchNorm folded in: `W' = W·γ/√(σ²+ε)`, `b' = (b−μ)·γ/√(σ²+ε) + β`.
+//!
+//! A conv may read several inputs whose channels are concatenated ([`conv2d_cat`]): it runs one
+//! dispatch per input, each adding its share to the output (`accum`), the last with the
+//! epilogue. Inputs of another spatial size than the conv's grid are resampled bilinearly in the
+//! A-read (`F.interpolate(..., align_corners=False)` of that input), so the concatenation of
+//! resized maps is never materialised.
+
+use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
+use crate::error::{Error, Result};
+use crate::graph::{Dispatch, Graph, Layout, TensorId};
+
+/// PyTorch's BatchNorm2d epsilon.
+pub const BN_EPS: f32 = 1e-5;
+
+/// A BatchNorm2d in inference form (running statistics).
+#[derive(Clone, Debug)]
+pub struct BatchNorm {
+    /// `weight` (γ).
+    pub gamma: Vec<f32>,
+    /// `bias` (β).
+    pub beta: Vec<f32>,
+    /// `running_mean` (μ).
+    pub mean: Vec<f32>,
+    /// `running_var` (σ²).
+    pub var: Vec<f32>,
+    /// ε.
+    pub eps: f32,
+}
+
+impl BatchNorm {
+    /// A BatchNorm with PyTorch's default epsilon.
+    pub fn new(gamma: Vec<f32>, beta: Vec<f32>, mean: Vec<f32>, var: Vec<f32>) -> Self {
+        BatchNorm {
+            gamma,
+            beta,
+            mean,
+            var,
+            eps: BN_EPS,
+        }
+    }
+
+    /// Channels.
+    pub fn len(&self) -> usize {
+        self.gamma.len()
+    }
+
+    /// Whether it has no channels.
+    pub fn is_empty(&self) -> bool {
+        self.gamma.is_empty()
+    }
+
+    /// Per channel `(a, b)` with `bn(x) = a·x + b`, in f64.
+    pub fn scale_shift(&self) -> (Vec<f64>, Vec<f64>) {
+        let a: Vec<f64> = (0..self.len())
+            .map(|c| self.gamma[c] as f64 / (self.var[c] as f64 + self.eps as f64).sqrt())
+            .collect();
+        let b = (0..self.len())
+            .map(|c| self.beta[c] as f64 - self.mean[c] as f64 * a[c])
+            .collect();
+        (a, b)
+    }
+
+    /// `bn(x)` for channel `c`, in f64 (for the CPU oracles).
+    pub fn apply(&self, c: usize, x: f64) -> f64 {
+        let a = self.gamma[c] as f64 / (self.var[c] as f64 + self.eps as f64).sqrt();
+        (x - self.mean[c] as f64) * a + self.beta[c] as f64
+    }
+
+    fn check(&self, name: &str, c: usize) -> Result<()> {
+        for (what, v) in [
+            ("weight", &self.gamma),
+            ("bias", &self.beta),
+            ("running_mean", &self.mean),
+            ("running_var", &self.var),
+        ] {
+            if v.len() != c {
+                return Err(Error::Tensor {
+                    name: format!("{name}.bn.{what}"),
+                    reason: format!("has {} values, the conv has {c} output channels", v.len()),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A convolution's parameters on the host, in PyTorch layout, before packing.
+#[derive(Clone, Debug)]
+pub struct ConvParams {
+    /// Output channels.
+    pub cout: usize,
+    /// Input channels.
+    pub cin: usize,
+    /// Kernel rows.
+    pub kh: usize,
+    /// Kernel columns.
+    pub kw: usize,
+    /// `[cout, cin, kh, kw]`.
+    pub weight: Vec<f32>,
+    /// `[cout]`.
+    pub bias: Option<Vec<f32>>,
+}
+
+impl ConvParams {
+    /// Checks the shapes: `shape` is PyTorch's `[cout, cin, kh, kw]`.
+    pub fn new(
+        name: &str,
+        shape: &[usize],
+        weight: Vec<f32>,
+        bias: Option<Vec<f32>>,
+    ) -> Result<Self> {
+        let &[cout, cin, kh, kw] = shape else {
+            return Err(Error::Tensor {
+                name: format!("{name}.weight"),
+                reason: format!("has shape {shape:?}, expected [cout, cin, kh, kw]"),
+            });
+        };
+        if weight.len() != cout * cin * kh * kw || cout * cin * kh * kw == 0 {
+            return Err(Error::Tensor {
+                name: format!("{name}.weight"),
+                reason: format!("has {} values for shape {shape:?}", weight.len()),
+            });
+        }
+        if let Some(b) = &bias {
+            if b.len() != cout {
+                return Err(Error::Tensor {
+                    name: format!("{name}.bias"),
+                    reason: format!("has {} values, expected {cout}", b.len()),
+                });
+            }
+        }
+        Ok(ConvParams {
+            cout,
+            cin,
+            kh,
+            kw,
+            weight,
+            bias,
+        })
+    }
+
+    /// Applies `y ↦ scale·y + shift` per output channel to the layer (in f64): folds an affine
+    /// map that follows the conv (an inference BatchNorm) into its weight and bias.
+    pub fn affine(mut self, scale: &[f64], shift: &[f64]) -> Self {
+        let per_out = self.cin * self.kh * self.kw;
+        for o in 0..self.cout {
+            for w in &mut self.weight[o * per_out..(o + 1) * per_out] {
+                *w = (*w as f64 * scale[o]) as f32;
+            }
+        }
+        let bias = (0..self.cout)
+            .map(|o| {
+                let b = self.bias.as_ref().map_or(0.0, |b| b[o] as f64);
+                (b * scale[o] + shift[o]) as f32
+            })
+            .collect();
+        self.bias = Some(bias);
+        self
+    }
+
+    /// Folds a following BatchNorm into the layer.
+    pub fn fold_bn(self, name: &str, bn: &BatchNorm) -> Result<Self> {
+        bn.check(name, self.cout)?;
+        let (a, b) = bn.scale_shift();
+        Ok(self.affine(&a, &b))
+    }
+}
+
+/// The input channels of one input of a conv: `cin` real channels, read as `padded` (≥ cin;
+/// the weight rows of the padding are zero, the input tensor has `padded` channels there).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Segment {
+    /// Channels of the PyTorch weight.
+    pub cin: usize,
+    /// Channels read from the input.
+    pub padded: usize,
+}
+
+/// A conv's weights packed for the implicit-GEMM kernels.
+#[derive(Clone, Debug)]
+pub struct ConvWeight {
+    /// `[kh·kw·b_tap, ldb]`, row-major, zero-padded columns.
+    pub w: TensorId,
+    /// `[cout]`.
+    pub bias: Option<TensorId>,
+    /// Output channels.
+    pub cout: usize,
+    /// Kernel rows.
+    pub kh: usize,
+    /// Kernel columns.
+    pub kw: usize,
+    /// The inputs, in concatenation order.
+    pub segments: Vec<Segment>,
+    /// B rows per tap: the padded channels of all segments.
+    pub b_tap: usize,
+}
+
+impl ConvWeight {
+    /// Real input channels.
+    pub fn cin(&self) -> usize {
+        self.segments.iter().map(|s| s.cin).sum()
+    }
+}
+
+/// Packs a PyTorch conv weight `[Cout, Cin, kh, kw]` (with optional bias and a BatchNorm to
+/// fold) for one input of `Cin` channels.
+pub fn conv_weight(
+    g: &mut Graph,
+    name: &str,
+    shape: &[usize],
+    weight: &[f32],
+    bias: Option<&[f32]>,
+    bn: Option<&BatchNorm>,
+) -> Result<ConvWeight> {
+    let mut p = ConvParams::new(name, shape, weight.to_vec(), bias.map(<[f32]>::to_vec))?;
+    if let Some(bn) = bn {
+        p = p.fold_bn(name, bn)?;
+    }
+    let seg = [Segment {
+        cin: p.cin,
+        padded: p.cin,
+    }];
+    conv_weight_from(g, name, &p, &seg)
+}
+
+/// Packs `p` for inputs of the given segments (their `cin` must add up to `p.cin`).
+pub fn conv_weight_from(
+    g: &mut Graph,
+    name: &str,
+    p: &ConvParams,
+    segments: &[Segment],
+) -> Result<ConvWeight> {
+    let total: usize = segments.iter().map(|s| s.cin).sum();
+    if total != p.cin || segments.iter().any(|s| s.padded < s.cin || s.cin == 0) {
+        return Err(Error::Shape(format!(
+            "{name}: input segments {segments:?} do not cover the weight's {} input channels",
+            p.cin
+        )));
+    }
+    let b_tap: usize = segments.iter().map(|s| s.padded).sum();
+    let ntaps = p.kh * p.kw;
+    let ldb = p.cout.div_ceil(B_ALIGN) * B_ALIGN;
+    let mut packed = vec![0.0f32; ntaps * b_tap * ldb];
+    let (mut real, mut row) = (0, 0);
+    for s in segments {
+        for ci in 0..s.cin {
+            for tap in 0..ntaps {
+                let r = tap * b_tap + row + ci;
+                for o in 0..p.cout {
+                    packed[r * ldb + o] = p.weight[(o * p.cin + real + ci) * ntaps + tap];
+                }
+            }
+        }
+        real += s.cin;
+        row += s.padded;
+    }
+    let w = g.weight(
+        &format!("{name}.weight"),
+        &[ntaps * b_tap, ldb],
+        Layout::Packed,
+        packed,
+    )?;
+    let bias = match &p.bias {
+        Some(b) => Some(g.weight(
+            &format!("{name}.bias"),
+            &[p.cout],
+            Layout::RowMajor,
+            b.clone(),
+        )?),
+        None => None,
+    };
+    Ok(ConvWeight {
+        w,
+        bias,
+        cout: p.cout,
+        kh: p.kh,
+        kw: p.kw,
+        segments: segments.to_vec(),
+        b_tap,
+    })
+}
+
+/// Stride, padding and epilogue of a convolution.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvSpec {
+    /// Stride (both axes).
+    pub stride: usize,
+    /// Zero padding on each side (both axes).
+    pub pad: usize,
+    /// Activation after the (folded) bias.
+    pub act: Act,
+    /// `[oh, ow, cout]` tensor added last.
+    pub residual: Option<TensorId>,
+}
+
+impl ConvSpec {
+    /// Stride 1, "same" padding `k / 2` for an odd kernel `k`, activation `act`.
+    pub fn same(k: usize, act: Act) -> Self {
+        ConvSpec {
+            stride: 1,
+            pad: k / 2,
+            act,
+            residual: None,
+        }
+    }
+}
+
+/// One input of [`conv2d_cat`]: a tensor `[h, w, C]`, or `count` of its channels from `offset`.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvInput {
+    /// The map.
+    pub tensor: TensorId,
+    /// `(offset, count)` of the channels read; `None` for all.
+    pub channels: Option<(usize, usize)>,
+}
+
+impl From<TensorId> for ConvInput {
+    fn from(tensor: TensorId) -> Self {
+        ConvInput {
+            tensor,
+            channels: None,
+        }
+    }
+}
+
+fn hwc(g: &Graph, t: TensorId, label: &str) -> Result<(usize, usize, usize)> {
+    match *g.shape(t) {
+        [h, w, c] => Ok((h, w, c)),
+        ref s => Err(Error::Shape(format!(
+            "{label}: '{}' has shape {s:?}, expected a feature map [H, W, C]",
+            g.info(t).name
+        ))),
+    }
+}
+
+/// `act(conv(x) + bias) + residual` for `x` of shape `[H, W, Cin]`; returns `[oh, ow, Cout]`.
+pub fn conv2d(
+    g: &mut Graph,
+    x: TensorId,
+    w: &ConvWeight,
+    spec: ConvSpec,
+    label: &str,
+) -> Result<TensorId> {
+    conv2d_cat(g, &[x.into()], None, w, spec, label)
+}
+
+/// A conv over the channel concatenation of `inputs` on the grid `grid` (default: the first
+/// input's size). Inputs of another size are resized to the grid (bilinear,
+/// `align_corners=False`) inside the A-read. One dispatch per input.
+pub fn conv2d_cat(
+    g: &mut Graph,
+    inputs: &[ConvInput],
+    grid: Option<(usize, usize)>,
+    w: &ConvWeight,
+    spec: ConvSpec,
+    label: &str,
+) -> Result<TensorId> {
+    if inputs.len() != w.segments.len() || inputs.is_empty() {
+        return Err(Error::Shape(format!(
+            "{label}: {} inputs for a weight packed for {}",
+            inputs.len(),
+            w.segments.len()
+        )));
+    }
+    let mut geo = Vec::with_capacity(inputs.len());
+    for (inp, seg) in inputs.iter().zip(&w.segments) {
+        let (h, wd, c) = hwc(g, inp.tensor, label)?;
+        let (off, count) = inp.channels.unwrap_or((0, c));
+        if off + count > c || count != seg.padded {
+            return Err(Error::Shape(format!(
+                "{label}: input '{}' gives channels {off}..{} of {c}, the weight expects {}",
+                g.info(inp.tensor).name,
+                off + count,
+                seg.padded
+            )));
+        }
+        geo.push((h, wd, c, off, count));
+    }
+    let (gh, gw) = grid.unwrap_or((geo[0].0, geo[0].1));
+    if spec.stride == 0
+        || gh + 2 * spec.pad < w.kh
+        || gw + 2 * spec.pad < w.kw
+        || gh == 0
+        || gw == 0
+    {
+        return Err(Error::Shape(format!(
+            "{label}: a {}x{} conv with stride {} and pad {} does not fit a {gh}x{gw} input",
+            w.kh, w.kw, spec.stride, spec.pad
+        )));
+    }
+    let oh = (gh + 2 * spec.pad - w.kh) / spec.stride + 1;
+    let ow = (gw + 2 * spec.pad - w.kw) / spec.stride + 1;
+    let (m, n) = (oh * ow, w.cout);
+    if let Some(r) = spec.residual {
+        if g.shape(r) != [oh, ow, n] {
+            return Err(Error::Shape(format!(
+                "{label}: residual {:?} does not match output [{oh}, {ow}, {n}]",
+                g.shape(r)
+            )));
+        }
+    }
+    let out = g.tensor(label, &[oh, ow, n], Layout::Hwc);
+    let profile = g.profile();
+    let ldb = g.shape(w.w)[1];
+    // The epilogue goes on the last dispatch: make that one a direct (not resampled) input when
+    // there is one, so that its pipeline is the one plain convs use.
+    let mut order: Vec<usize> = (0..inputs.len()).collect();
+    if let Some(d) = order.iter().position(|&i| (geo[i].0, geo[i].1) == (gh, gw)) {
+        let i = order.remove(d);
+        order.push(i);
+    }
+    let b_offs: Vec<usize> = w
+        .segments
+        .iter()
+        .scan(0, |acc, s| {
+            let o = *acc;
+            *acc += s.padded;
+            Some(o)
+        })
+        .collect();
+    let mut dispatches = Vec::with_capacity(inputs.len());
+    for (pos, &i) in order.iter().enumerate() {
+        let (h, wd, c, off, count) = geo[i];
+        let last = pos + 1 == order.len();
+        let resample = (h, wd) != (gh, gw);
+        let variant = Variant {
+            a: if resample {
+                AMode::Resample
+            } else {
+                AMode::Im2col
+            },
+            avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
+            cvec4: n % 4 == 0,
+            bias: last && w.bias.is_some(),
+            act: if last { spec.act } else { Act::None },
+            residual: last && spec.residual.is_some(),
+        };
+        let params = GemmParams {
+            m: m as u32,
+            n: n as u32,
+            k: count as u32,
+            ldb: ldb as u32,
+            in_h: gh as u32,
+            in_w: gw as u32,
+            out_w: ow as u32,
+            kw: w.kw as u32,
+            ntaps: (w.kh * w.kw) as u32,
+            stride: spec.stride as u32,
+            pad: spec.pad as u32,
+            b_tap: w.b_tap as u32,
+            x_stride: c as u32,
+            x_off: off as u32,
+            accum: pos > 0,
+            src_h: h as u32,
+            src_w: wd as u32,
+            scale_y: h as f32 / gh as f32,
+            scale_x: wd as f32 / gw as f32,
+            b_off: b_offs[i] as u32,
+        };
+        let mut d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
+            .params_u32(&params.words())
+            .read(1, inputs[i].tensor)
+            .read(2, w.w);
+        if variant.bias {
+            d = d.read(3, w.bias.expect("bias"));
+        }
+        if variant.residual {
+            d = d.read(4, spec.residual.expect("residual"));
+        }
+        dispatches.push(d.write(5, out));
+    }
+    let flops = 2 * (m * n * w.kh * w.kw * w.cin()) as u64;
+    g.push(label, dispatches, flops);
+    Ok(out)
+}
