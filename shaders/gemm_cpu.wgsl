@@ -1,7 +1,9 @@
 // C[M,N] = epilogue(A[M,K] · B[K,N]) for CPU adapters (lavapipe): each invocation owns a
 // TM x 16 block of C in registers (unrolled by the preprocessor), loads A and B directly as vec4
 // and never touches workgroup memory. A 4x4 workgroup covers 4·TM rows x 64 columns (lanes that
-// share rows or columns measured faster here than a linear numbering of blocks).
+// share rows or columns measured faster here than a linear numbering of blocks); for narrow C
+// (`p.col_blocks` < 4) it covers 16/col_blocks·TM rows x 16·col_blocks columns instead, so that
+// no lane idles on columns past N.
 // Flags: AVEC4 (K a multiple of 4: A read as vec4 along K), CVEC4 (N a multiple of 4), and the
 // epilogue flags. Defines: TM (rows per invocation).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col): the K loop runs over the
@@ -43,8 +45,10 @@ fn a_load(s: ASrc, kk: u32) -> AV {
 
 @compute @workgroup_size(4, 4, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let col0 = (wid.x * 4u + lid.x) * 16u;
-    let row0 = (wid.y * 4u + lid.y) * ${TM}u;
+    let cbs = p.col_blocks;
+    let lane = lid.y * 4u + lid.x;
+    let col0 = (wid.x * cbs + lane % cbs) * 16u;
+    let row0 = (wid.y * (16u / cbs) + lane / cbs) * ${TM}u;
     if (col0 >= p.n || row0 >= p.m) {
         return;
     }

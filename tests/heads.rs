@@ -235,7 +235,7 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
             .iter()
             .map(|&c| Segment { cin: c, padded: c })
             .collect();
-        let cw = conv::conv_weight_from(&mut g, "cat", &p, &segs).unwrap();
+        let cw = conv::conv_weight_from(&mut g, "cat", &p, &segs, 1).unwrap();
         let ins = [
             ConvInput::from(t[0]),
             t[1].into(),
@@ -297,6 +297,388 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
             &want.data,
             TOL,
             &format!("{profile} conv over resized inputs grid {gh}x{gw} cout={cout}"),
+        );
+    }
+}
+
+fn slice_channels(m: &Map, off: usize, n: usize) -> Map {
+    Map::new(
+        m.h,
+        m.w,
+        n,
+        m.data
+            .chunks(m.c)
+            .flat_map(|px| px[off..off + n].to_vec())
+            .collect(),
+    )
+}
+
+#[test]
+fn resize_pool_and_concat_match_reference() {
+    use dcirnet::ops::resize;
+    let profile = KernelProfile::Cpu;
+    let mut r = rng(1300);
+    let (h, w) = (size(&mut r, 3, 13), size(&mut r, 3, 17));
+    let (oh, ow) = (size(&mut r, 2 * h, 4 * h), size(&mut r, w + 1, 3 * w));
+    let a = random_map(&mut r, h, w, 8);
+    let add = random_map(&mut r, oh, ow, 8);
+    let b = random_map(&mut r, oh + 3, ow, 5);
+    let pw = size(&mut r, 5, 11);
+    let pin = random_map(&mut r, 4, pw, 12);
+    let (ch, cw) = (size(&mut r, 2, 9), size(&mut r, 2, 9));
+    let c1 = random_map(&mut r, ch, cw, 4);
+
+    let mut g = Graph::new(profile);
+    let ta = g.input("a", &[h, w, 8]);
+    let tadd = g.input("add", &[oh, ow, 8]);
+    let tb = g.input("b", &[b.h, b.w, 5]);
+    let tp = g.input("p", &[pin.h, pin.w, 12]);
+    let tc1 = g.input("c1", &[c1.h, c1.w, 4]);
+    let up = resize::resize(&mut g, ta, (oh, ow), Some(tadd), "up").unwrap();
+    let down = resize::resize(&mut g, tb, (h, w), None, "down").unwrap();
+    let mut pools = Vec::new();
+    for s in [1, 2, 3, 6] {
+        pools.push(resize::adaptive_avg_pool(&mut g, tp, (s, s), &format!("pool{s}")).unwrap());
+    }
+    // Channels 8 + 4 + 5 = 17, padded to 20.
+    let cat = resize::concat(&mut g, &[ta, tc1, tb], (h, w), 4, "cat").unwrap();
+    assert_eq!(g.shape(cat), [h, w, 20]);
+    let mut outs = vec![up, down, cat];
+    outs.extend(&pools);
+    for &o in &outs {
+        g.mark_output(o);
+    }
+    let got = run(
+        profile,
+        &g,
+        &[
+            (ta, &a.data),
+            (tadd, &add.data),
+            (tb, &b.data),
+            (tp, &pin.data),
+            (tc1, &c1.data),
+        ],
+        &outs,
+    );
+    let want_up: Vec<f32> = cpu::resize::bilinear(&a, oh, ow)
+        .data
+        .iter()
+        .zip(&add.data)
+        .map(|(x, y)| (*x as f64 + *y as f64) as f32)
+        .collect();
+    assert_close(
+        &got[0],
+        &want_up,
+        TOL,
+        &format!("resize+add {h}x{w} -> {oh}x{ow}"),
+    );
+    let want_down = cpu::resize::bilinear(&b, h, w);
+    assert_close(&got[1], &want_down.data, TOL, "resize down, 5 channels");
+    let zeros = Map::new(h, w, 3, vec![0.0; h * w * 3]);
+    let want_cat = cpu::conv::concat(&[&a, &cpu::resize::bilinear(&c1, h, w), &want_down, &zeros]);
+    assert_close(
+        &got[2],
+        &want_cat.data,
+        TOL,
+        "concat of resized maps, padded",
+    );
+    for (i, s) in [1, 2, 3, 6].iter().enumerate() {
+        let want = cpu::resize::adaptive_avg_pool(&pin, *s, *s);
+        assert_close(
+            &got[3 + i],
+            &want.data,
+            TOL,
+            &format!("adaptive pool {}x{} -> {s}", pin.h, pin.w),
+        );
+    }
+    // PyTorch's bins for 4 rows into 6 (§10, 126x224 stage 3).
+    let bins: Vec<_> = (0..6).map(|o| cpu::resize::pool_bin(o, 4, 6)).collect();
+    assert_eq!(bins, [(0, 1), (0, 2), (1, 2), (2, 3), (2, 4), (3, 4)]);
+}
+
+#[test]
+fn depthwise_matches_reference() {
+    use dcirnet::ops::depthwise;
+    let profile = KernelProfile::Cpu;
+    let mut r = rng(1400);
+    for (c, relu) in [
+        (4 * size(&mut r, 1, 24), true),
+        (2 * size(&mut r, 1, 10) + 1, false),
+    ] {
+        let (h, w) = (size(&mut r, 1, 21), size(&mut r, 2, 23));
+        let x = random_map(&mut r, h, w, c);
+        let wt = values(&mut r, c * 9, 0.5);
+        let b = values(&mut r, c, 0.5);
+        let mut g = Graph::new(profile);
+        let tx = g.input("x", &[h, w, c]);
+        let dw = depthwise::depthwise_weight(&mut g, "dw", &wt, Some(&b)).unwrap();
+        let out = depthwise::depthwise3x3(&mut g, tx, &dw, relu, "dw").unwrap();
+        g.mark_output(out);
+        let got = run(profile, &g, &[(tx, &x.data)], &[out]).remove(0);
+        let act = if relu { Act::Relu } else { Act::None };
+        let want = cpu::conv::depthwise3x3(&x, &wt, Some(&b), act);
+        assert_close(
+            &got,
+            &want.data,
+            TOL,
+            &format!("depthwise {h}x{w}x{c} relu={relu}"),
+        );
+    }
+}
+
+/// The fusion module's single-output CBS convs and its gating, both gates and both modes.
+#[test]
+fn fusion_gating_matches_reference_in_both_profiles() {
+    use dcirnet::ops::fusion_gate::{self as fg, Gate, Mode};
+    let cases = [
+        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Concat, true),
+        (KernelProfile::Cpu, Gate::Softmax, Mode::Concat, false),
+        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Sum, false),
+        (KernelProfile::Cpu, Gate::Softmax, Mode::Sum, true),
+        (KernelProfile::Gpu, Gate::Sigmoid, Mode::Concat, true),
+        (KernelProfile::Gpu, Gate::Softmax, Mode::Sum, false),
+    ];
+    for (i, &(profile, gate, mode, vec4)) in cases.iter().enumerate() {
+        let mut r = rng(1500 + i as u64);
+        let c = if vec4 {
+            4 * size(&mut r, 2, 12)
+        } else {
+            2 * size(&mut r, 2, 12) + 1
+        };
+        // Softmax over few positions keeps the gates far from 0 (a spatial softmax over h·w
+        // positions scales every feature by about 1/(h·w)).
+        let (h, w) = (size(&mut r, 3, 19), size(&mut r, 3, 23));
+        let rm = random_map(&mut r, h, w, c);
+        let dm = random_map(&mut r, h, w, c);
+        let mut ws: Vec<(Vec<f32>, (usize, usize, usize, usize), BatchNorm)> = Vec::new();
+        for k in [3, 3, 7, 3, 3, 7] {
+            let scale = 2.0 / ((c * k * k) as f32).sqrt();
+            ws.push((
+                values(&mut r, c * k * k, scale),
+                (1, c, k, k),
+                random_bn(&mut r, 1),
+            ));
+        }
+        for _ in 0..2 {
+            ws.push((values(&mut r, 50, 0.4), (1, 2, 5, 5), random_bn(&mut r, 1)));
+        }
+        let convs: Vec<Conv> = ws
+            .iter()
+            .map(|(wt, shape, bn)| Conv {
+                weight: wt,
+                shape: *shape,
+                bias: None,
+                bn: Some(bn),
+                stride: 1,
+                pad: shape.2 / 2,
+                act: Act::Silu,
+            })
+            .collect();
+        let params: Vec<ConvParams> = ws
+            .iter()
+            .map(|(wt, (o, ci, kh, kw), bn)| {
+                ConvParams::new("f", &[*o, *ci, *kh, *kw], wt.clone(), None)
+                    .unwrap()
+                    .fold_bn("f", bn)
+                    .unwrap()
+            })
+            .collect();
+
+        let mut g = Graph::new(profile);
+        let tr = g.input("r", &[h, w, c]);
+        let td = g.input("d", &[h, w, c]);
+        let sw = fg::single_convs(
+            &mut g,
+            "single",
+            c,
+            [&params[0], &params[1], &params[2]],
+            [&params[3], &params[4], &params[5]],
+        )
+        .unwrap();
+        let mix = fg::mix_weights(&mut g, "mix", &params[6], &params[7]).unwrap();
+        let s = fg::single_conv_outputs(&mut g, tr, td, &sw, "single").unwrap();
+        let x = fg::fusion_gate(&mut g, s, mix, tr, td, gate, mode, "gate").unwrap();
+        g.mark_output(x);
+        let got = run(profile, &g, &[(tr, &rm.data), (td, &dm.data)], &[x]).remove(0);
+        let layers = cpu::fusion::GateLayers {
+            rgb: [convs[0].clone(), convs[1].clone(), convs[2].clone()],
+            depth: [convs[3].clone(), convs[4].clone(), convs[5].clone()],
+            mix: [convs[6].clone(), convs[7].clone()],
+        };
+        let (want, _, _) = cpu::fusion::spatial_gating(&rm, &dm, &layers, gate, mode);
+        assert_close(
+            &got,
+            &want.data,
+            TOL,
+            &format!("{profile} fusion gating {h}x{w}x{c} {gate:?} {mode:?}"),
+        );
+    }
+}
+
+#[test]
+fn head_softmax_sigmoid_mask_and_blend_match_reference() {
+    use dcirnet::ops::pixel;
+    let profile = KernelProfile::Cpu;
+    let mut r = rng(1600);
+    let (h, w) = (size(&mut r, 3, 41), size(&mut r, 3, 37));
+    let logits = Map::new(h, w, 4, values(&mut r, h * w * 4, 4.0));
+    let raw: Vec<f32> = (0..h * w)
+        .map(|i| {
+            if i % 3 == 0 {
+                0.0
+            } else {
+                r.random_range(0.0..2.0)
+            }
+        })
+        .collect();
+    let d0 = values(&mut r, h * w, 1.0);
+    let m = values(&mut r, h * w, 1.0);
+    let l = values(&mut r, h * w, 1.0);
+    let mut g = Graph::new(profile);
+    let tl = g.input("logits", &[h, w, 4]);
+    let traw = g.input("raw", &[h, w, 1]);
+    let td0 = g.input("d0", &[h, w, 1]);
+    let tm = g.input("m", &[h, w, 1]);
+    let tll = g.input("l", &[h, w, 1]);
+    let beta = pixel::softmax_channels(&mut g, tl, 3, "beta").unwrap();
+    let phi = pixel::sigmoid_mask(&mut g, tl, 3, traw, pixel::VALID_THRESHOLD, "phi").unwrap();
+    let (alpha, out) = pixel::blend(&mut g, tl, [td0, tm, tll], "blend").unwrap();
+    for t in [beta, phi, alpha, out] {
+        g.mark_output(t);
+    }
+    let got = run(
+        profile,
+        &g,
+        &[
+            (tl, &logits.data),
+            (traw, &raw),
+            (td0, &d0),
+            (tm, &m),
+            (tll, &l),
+        ],
+        &[beta, phi, alpha, out],
+    );
+    let want_beta = cpu::cspn::softmax_channels(&logits, 3);
+    assert_close(&got[0], &want_beta, TOL, "channel softmax");
+    let want_phi = cpu::cspn::sigmoid_mask(&logits, 3, &raw, pixel::VALID_THRESHOLD);
+    assert_close(&got[1], &want_phi, TOL, "sigmoid x valid");
+    let (want_alpha, want_out) = cpu::cspn::blend(&logits, &d0, &m, &l);
+    assert_close(&got[2], &want_alpha, TOL, "alpha");
+    assert_close(&got[3], &want_out, TOL, "alpha-weighted sum");
+}
+
+/// Affinity normalisation of three heads (slices of one tensor and a tensor of its own), then
+/// T propagation steps with M after T/2 steps.
+#[test]
+fn affinity_and_propagation_match_reference() {
+    use dcirnet::ops::cspn::{self, Head, PropagationInputs};
+    let profile = KernelProfile::Cpu;
+    for (case, steps) in [(0u64, 12usize), (1, 3)] {
+        let mut r = rng(1700 + case);
+        let (h, w) = (size(&mut r, 5, 31), size(&mut r, 5, 29));
+        // Heads 3x3 and 5x5 as channels 0..8 and 8..32 of one 32-channel map, 7x7 alone.
+        let a35 = random_map(&mut r, h, w, 32);
+        let a7 = random_map(&mut r, h, w, 48);
+        let phi_raw: Vec<f32> = (0..h * w * 3).map(|_| r.random_range(0.0..1.0)).collect();
+        let raw: Vec<f32> = (0..h * w)
+            .map(|i| {
+                if i % 4 == 1 {
+                    0.0
+                } else {
+                    r.random_range(0.3..1.5)
+                }
+            })
+            .collect();
+        let phi: Vec<f32> = phi_raw
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| if raw[i / 3] > 1e-3 { p } else { 0.0 })
+            .collect();
+        let beta =
+            cpu::cspn::softmax_channels(&Map::new(h, w, 3, values(&mut r, h * w * 3, 2.0)), 3);
+        let d0: Vec<f32> = (0..h * w).map(|_| r.random_range(0.5..1.2)).collect();
+
+        let mut g = Graph::new(profile);
+        let t35 = g.input("a35", &[h, w, 32]);
+        let t7 = g.input("a7", &[h, w, 48]);
+        let tphi = g.input("phi", &[h, w, 3]);
+        let tbeta = g.input("beta", &[h, w, 3]);
+        let td0 = g.input("d0", &[h, w, 1]);
+        let traw = g.input("raw", &[h, w, 1]);
+        let kern = cspn::affinity(
+            &mut g,
+            [
+                Head {
+                    tensor: t35,
+                    offset: 0,
+                    count: 8,
+                },
+                Head {
+                    tensor: t35,
+                    offset: 8,
+                    count: 24,
+                },
+                Head {
+                    tensor: t7,
+                    offset: 0,
+                    count: 48,
+                },
+            ],
+            "kernels",
+        )
+        .unwrap();
+        let (mid, last) = cspn::propagate(
+            &mut g,
+            &PropagationInputs {
+                kernels: kern,
+                phi: tphi,
+                beta: tbeta,
+                d0: td0,
+                raw: traw,
+            },
+            steps,
+            "cspn",
+        )
+        .unwrap();
+        for t in [kern.tensor, mid, last] {
+            g.mark_output(t);
+        }
+        let got = run(
+            profile,
+            &g,
+            &[
+                (t35, &a35.data),
+                (t7, &a7.data),
+                (tphi, &phi),
+                (tbeta, &beta),
+                (td0, &d0),
+                (traw, &raw),
+            ],
+            &[kern.tensor, mid, last],
+        );
+        let k3 = cpu::cspn::affinity(&slice_channels(&a35, 0, 8));
+        let k5 = cpu::cspn::affinity(&slice_channels(&a35, 8, 24));
+        let k7 = cpu::cspn::affinity(&a7);
+        let packed = Map::new(h, w, 84, got[0].clone());
+        assert_close(&slice_channels(&packed, 0, 9).data, &k3.data, TOL, "K3");
+        assert_close(&slice_channels(&packed, 9, 25).data, &k5.data, TOL, "K5");
+        assert_close(&slice_channels(&packed, 34, 49).data, &k7.data, TOL, "K7");
+        assert!(packed.data.chunks(84).all(|px| px[83] == 0.0), "padding");
+        let phi_m = Map::new(h, w, 3, phi.clone());
+        let beta_m = Map::new(h, w, 3, beta.clone());
+        let (want_m, want_l) =
+            cpu::cspn::propagate([&k3, &k5, &k7], &phi_m, &beta_m, &d0, &raw, steps);
+        assert_close(
+            &got[1],
+            &want_m,
+            TOL,
+            &format!("M after {} of {steps} steps, {h}x{w}", steps / 2),
+        );
+        assert_close(
+            &got[2],
+            &want_l,
+            TOL,
+            &format!("L after {steps} steps, {h}x{w}"),
         );
     }
 }

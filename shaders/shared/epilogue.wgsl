@@ -38,6 +38,8 @@ struct GemmParams {
     scale_y: f32,
     scale_x: f32,
     b_off: u32,
+    // CPU profile: 16-column blocks of C per workgroup row (4, 2 or 1).
+    col_blocks: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: GemmParams;

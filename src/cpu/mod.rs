@@ -2,6 +2,8 @@
 //! tests (and of nothing else: they are not a fast path).
 
 pub mod conv;
+pub mod cspn;
+pub mod fusion;
 pub mod gemm;
 pub mod layernorm;
 pub mod resize;

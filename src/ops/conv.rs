@@ -191,8 +191,11 @@ pub struct ConvWeight {
     pub w: TensorId,
     /// `[cout]`.
     pub bias: Option<TensorId>,
-    /// Output channels.
+    /// Output channels of the layer.
     pub cout: usize,
+    /// Channels of the output tensor: `cout` rounded up to the alignment asked for at packing;
+    /// the extra channels are zero (their weights and bias are).
+    pub n: usize,
     /// Kernel rows.
     pub kh: usize,
     /// Kernel columns.
@@ -228,15 +231,18 @@ pub fn conv_weight(
         cin: p.cin,
         padded: p.cin,
     }];
-    conv_weight_from(g, name, &p, &seg)
+    conv_weight_from(g, name, &p, &seg, 1)
 }
 
-/// Packs `p` for inputs of the given segments (their `cin` must add up to `p.cin`).
+/// Packs `p` for inputs of the given segments (their `cin` must add up to `p.cin`), with the
+/// output channels padded with zero channels to a multiple of `out_align` (4 keeps narrow convs
+/// on the kernels' vec4 store path).
 pub fn conv_weight_from(
     g: &mut Graph,
     name: &str,
     p: &ConvParams,
     segments: &[Segment],
+    out_align: usize,
 ) -> Result<ConvWeight> {
     let total: usize = segments.iter().map(|s| s.cin).sum();
     if total != p.cin || segments.iter().any(|s| s.padded < s.cin || s.cin == 0) {
@@ -246,8 +252,9 @@ pub fn conv_weight_from(
         )));
     }
     let b_tap: usize = segments.iter().map(|s| s.padded).sum();
+    let n = p.cout.div_ceil(out_align.max(1)) * out_align.max(1);
     let ntaps = p.kh * p.kw;
-    let ldb = p.cout.div_ceil(B_ALIGN) * B_ALIGN;
+    let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
     let mut packed = vec![0.0f32; ntaps * b_tap * ldb];
     let (mut real, mut row) = (0, 0);
     for s in segments {
@@ -269,18 +276,18 @@ pub fn conv_weight_from(
         packed,
     )?;
     let bias = match &p.bias {
-        Some(b) => Some(g.weight(
-            &format!("{name}.bias"),
-            &[p.cout],
-            Layout::RowMajor,
-            b.clone(),
-        )?),
+        Some(b) => {
+            let mut b = b.clone();
+            b.resize(n, 0.0);
+            Some(g.weight(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?)
+        }
         None => None,
     };
     Ok(ConvWeight {
         w,
         bias,
         cout: p.cout,
+        n,
         kh: p.kh,
         kw: p.kw,
         segments: segments.to_vec(),
@@ -341,7 +348,8 @@ fn hwc(g: &Graph, t: TensorId, label: &str) -> Result<(usize, usize, usize)> {
     }
 }
 
-/// `act(conv(x) + bias) + residual` for `x` of shape `[H, W, Cin]`; returns `[oh, ow, Cout]`.
+/// `act(conv(x) + bias) + residual` for `x` of shape `[H, W, Cin]`; returns `[oh, ow, n]`
+/// (`n` = Cout unless the weight pads its outputs).
 pub fn conv2d(
     g: &mut Graph,
     x: TensorId,
@@ -398,7 +406,7 @@ pub fn conv2d_cat(
     }
     let oh = (gh + 2 * spec.pad - w.kh) / spec.stride + 1;
     let ow = (gw + 2 * spec.pad - w.kw) / spec.stride + 1;
-    let (m, n) = (oh * ow, w.cout);
+    let (m, n) = (oh * ow, w.n);
     if let Some(r) = spec.residual {
         if g.shape(r) != [oh, ow, n] {
             return Err(Error::Shape(format!(
@@ -477,7 +485,7 @@ pub fn conv2d_cat(
         }
         dispatches.push(d.write(5, out));
     }
-    let flops = 2 * (m * n * w.kh * w.kw * w.cin()) as u64;
+    let flops = 2 * (m * w.cout * w.kh * w.kw * w.cin()) as u64;
     g.push(label, dispatches, flops);
     Ok(out)
 }

@@ -194,7 +194,8 @@ pub struct GemmParams {
 }
 
 impl GemmParams {
-    /// The 32-bit words of the uniform block, in declaration order.
+    /// The 32-bit words of the uniform block, in declaration order (the CPU kernel's
+    /// `col_blocks` last, derived from `n`).
     pub fn words(&self) -> Vec<u32> {
         vec![
             self.m,
@@ -217,14 +218,31 @@ impl GemmParams {
             self.scale_y.to_bits(),
             self.scale_x.to_bits(),
             self.b_off,
+            col_blocks(self.n as usize) as u32,
         ]
+    }
+}
+
+/// 16-column blocks per workgroup row of the CPU kernel for `n` columns: 4 (the measured best
+/// for wide C) unless fewer blocks waste fewer lanes on columns past `n`.
+pub fn col_blocks(n: usize) -> usize {
+    let blocks = n.div_ceil(16);
+    if blocks.is_multiple_of(4) || blocks > 8 {
+        4
+    } else if blocks.is_multiple_of(2) {
+        2
+    } else {
+        1
     }
 }
 
 /// Workgroup counts of a GEMM kernel for C of `m × n`.
 pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
     match profile {
-        KernelProfile::Cpu => [groups(n, 64), groups(m, 4 * CPU_TM), 1],
+        KernelProfile::Cpu => {
+            let cb = col_blocks(n);
+            [groups(n, 16 * cb), groups(m, 16 / cb * CPU_TM), 1]
+        }
         KernelProfile::Gpu => [groups(n, 64), groups(m, 64), 1],
     }
 }

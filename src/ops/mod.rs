@@ -3,9 +3,14 @@
 //! tensor it writes; each family lists its shader variants for validation.
 
 pub mod conv;
+pub mod cspn;
+pub mod depthwise;
 pub mod elementwise;
+pub mod fusion_gate;
 pub mod gemm;
 pub mod layernorm;
+pub mod pixel;
+pub mod resize;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelKey;
@@ -19,5 +24,10 @@ pub fn all_variants() -> Vec<KernelKey> {
         v.extend(layernorm::variants(profile));
     }
     v.extend(elementwise::variants());
+    v.extend(resize::variants());
+    v.extend(depthwise::variants());
+    v.extend(fusion_gate::variants());
+    v.extend(pixel::variants());
+    v.extend(cspn::variants());
     v
 }

@@ -7,7 +7,18 @@ macro_rules! table {
 }
 
 /// Kernels: one file per kernel family and profile.
-const SHADERS: &[(&str, &str)] = table!["gemm_cpu", "gemm_gpu", "layernorm", "elementwise",];
+const SHADERS: &[(&str, &str)] = table![
+    "gemm_cpu",
+    "gemm_gpu",
+    "layernorm",
+    "elementwise",
+    "resize",
+    "depthwise",
+    "fusion_gate",
+    "pixel",
+    "affinity",
+    "propagate",
+];
 
 /// Snippets shared between kernels (`#import name`).
 const SNIPPETS: &[(&str, &str)] = table![

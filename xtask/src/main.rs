@@ -2,7 +2,10 @@
 //!
 //! - `bench gemm [--profile cpu|gpu|both] [--min-seconds S]`: GEMM GFLOP/s on the Swin-T shapes
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
+//! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick]`: implicit-GEMM conv
+//!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
 
+mod bench_conv;
 mod bench_gemm;
 
 fn main() {
@@ -10,10 +13,14 @@ fn main() {
     let result = match args.first().map(String::as_str) {
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
-            other => Err(format!("unknown benchmark {other:?}; available: gemm")),
+            Some("conv") => bench_conv::run(&args[2..]),
+            other => Err(format!(
+                "unknown benchmark {other:?}; available: gemm, conv"
+            )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm [--profile cpu|gpu|both] [--min-seconds S]".to_string(),
+            "usage: cargo xtask bench gemm|conv [--profile cpu|gpu|both] [--min-seconds S]"
+                .to_string(),
         ),
     };
     if let Err(e) = result {

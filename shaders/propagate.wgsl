@@ -1,0 +1,85 @@
+// CSPN++ propagation (§7.3, BP-Net's form), fp32. Three kernel sizes k_j = 2·R_j + 1 each keep a
+// state, stored together as one vec4 per pixel (D_0, D_1, D_2, 0). One step, per pixel:
+//     D_j ← (1 − φ_j)·Σ_{|dy|,|dx| ≤ R_j} K_j[(dy + R_j)·k_j + dx + R_j]·D_j[y + dy, x + dx] + φ_j·raw
+// with taps outside the image skipped (zero padding, no renormalisation). The kernels of a pixel
+// are packed in one tensor: K_0 at 0, K_1 at KOFF1, K_2 at KOFF2 (KQ vec4s per pixel). The 7x7
+// window is unrolled and each tap loads the neighbour's three states once.
+// INIT: state = (d0, d0, d0, 0). MIX: the step also writes Σ_j β_j·D_j (M after T/2 steps, L
+// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ.
+#import grid
+
+struct Params {
+    h: u32,
+    w: u32,
+    _a: u32,
+    _b: u32,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+#ifdef INIT
+@group(0) @binding(1) var<storage, read> d0: array<f32>;
+#else
+@group(0) @binding(1) var<storage, read> state: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> kern: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> phi: array<f32>;
+@group(0) @binding(4) var<storage, read> raw: array<f32>;
+#endif
+#ifdef MIX
+@group(0) @binding(6) var<storage, read> beta: array<f32>;
+@group(0) @binding(7) var<storage, read_write> mixed: array<f32>;
+#endif
+@group(0) @binding(5) var<storage, read_write> next: array<vec4<f32>>;
+
+@compute @workgroup_size(256, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = linear_group(wid, nwg) * 256u + lid.x;
+    if (i >= p.h * p.w) {
+        return;
+    }
+#ifdef INIT
+    let d = d0[i];
+    next[i] = vec4<f32>(d, d, d, 0.0);
+#else
+    let py = i32(i / p.w);
+    let px = i32(i % p.w);
+    var kv: array<vec4<f32>, ${KQ}>;
+#for Q in 0..KQ
+    kv[${Q}] = kern[i * ${KQ}u + ${Q}u];
+#endfor
+    var acc = vec3<f32>(0.0);
+#for DY in 0..KW
+    {
+        let yy = py + ${DY}i - ${RM}i;
+        let row_on = yy >= 0 && yy < i32(p.h);
+        let row = u32(clamp(yy, 0i, i32(p.h) - 1i)) * p.w;
+#for DX in 0..KW
+        {
+            let xx = px + ${DX}i - ${RM}i;
+            let on = row_on && xx >= 0 && xx < i32(p.w);
+            let s = select(vec4<f32>(0.0), state[row + u32(clamp(xx, 0i, i32(p.w) - 1i))], on);
+            let dy = ${DY}i - ${RM}i;
+            let dx = ${DX}i - ${RM}i;
+            if (abs(dy) <= ${R0}i && abs(dx) <= ${R0}i) {
+                let t = clamp((dy + ${R0}i) * (2i * ${R0}i + 1i) + dx + ${R0}i, 0i, 4i * ${KQ}i - 1i);
+                acc.x += kv[t / 4i][t % 4i] * s.x;
+            }
+            if (abs(dy) <= ${R1}i && abs(dx) <= ${R1}i) {
+                let t = clamp(${KOFF1}i + (dy + ${R1}i) * (2i * ${R1}i + 1i) + dx + ${R1}i, 0i, 4i * ${KQ}i - 1i);
+                acc.y += kv[t / 4i][t % 4i] * s.y;
+            }
+            if (abs(dy) <= ${R2}i && abs(dx) <= ${R2}i) {
+                let t = clamp(${KOFF2}i + (dy + ${R2}i) * (2i * ${R2}i + 1i) + dx + ${R2}i, 0i, 4i * ${KQ}i - 1i);
+                acc.z += kv[t / 4i][t % 4i] * s.z;
+            }
+        }
+#endfor
+    }
+#endfor
+    let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
+    let d = (1.0 - f) * acc + f * raw[i];
+    next[i] = vec4<f32>(d, 0.0);
+#ifdef MIX
+    mixed[i] = beta[i * 3u] * d.x + beta[i * 3u + 1u] * d.y + beta[i * 3u + 2u] * d.z;
+#endif
+#endif
+}

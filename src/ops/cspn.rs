@@ -1,0 +1,216 @@
+//! CSPN++ in BP-Net's formulation (§7.2-7.3): the affinity normalisation that turns each head's
+//! k²−1 raw weights into a local kernel, and the propagation of the three kernel sizes' depth
+//! states, fp32 and deterministic.
+
+use crate::error::{Error, Result};
+use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::shader::{Defines, KernelKey};
+
+/// The ε of the l1 normalisation: `a / (Σ|a| + 1e-6)`.
+pub const AFFINITY_EPS: f32 = 1e-6;
+
+/// The packed local kernels of the kernel sizes `ks`: per pixel `K_0 ‖ K_1 ‖ K_2` (each k²
+/// taps, tap `(dy + r)·k + dx + r`), zero-padded to a multiple of 4 channels.
+#[derive(Clone, Copy, Debug)]
+pub struct Kernels {
+    /// `[H, W, 4·ceil(Σk²/4)]`.
+    pub tensor: TensorId,
+    /// The kernel sizes, in packing order.
+    pub ks: [usize; 3],
+}
+
+fn affinity_key() -> KernelKey {
+    KernelKey::new("affinity", Defines::new())
+}
+
+fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
+    let r = ks.map(|k| k / 2);
+    let rm = *r.iter().max().expect("three kernels");
+    let sq = ks.map(|k| k * k);
+    let mut d = Defines::new();
+    d.set("R0", r[0] as u32)
+        .set("R1", r[1] as u32)
+        .set("R2", r[2] as u32)
+        .set("RM", rm as u32)
+        .set("KW", (2 * rm + 1) as u32)
+        .set("KOFF1", sq[0] as u32)
+        .set("KOFF2", (sq[0] + sq[1]) as u32)
+        .set("KQ", (sq.iter().sum::<usize>()).div_ceil(4) as u32);
+    if let Some(f) = flag {
+        d.flag(f);
+    }
+    KernelKey::new("propagate", d)
+}
+
+/// Every variant, for validation (the paper's kernel sizes 3, 5, 7 and one other set).
+pub fn variants() -> Vec<KernelKey> {
+    let mut v = vec![affinity_key()];
+    for ks in [[3, 5, 7], [3, 3, 5]] {
+        for f in [Some("INIT"), None, Some("MIX")] {
+            v.push(propagate_key(ks, f));
+        }
+    }
+    v
+}
+
+/// One affinity head's raw output: `count` = k²−1 channels of `tensor` (`[H, W, C]`) from
+/// `offset`.
+#[derive(Clone, Copy, Debug)]
+pub struct Head {
+    /// The head's conv output.
+    pub tensor: TensorId,
+    /// First channel.
+    pub offset: usize,
+    /// k² − 1.
+    pub count: usize,
+}
+
+fn odd_kernel(count: usize) -> Option<usize> {
+    let k = ((count + 1) as f64).sqrt().round() as usize;
+    (k * k == count + 1 && k % 2 == 1).then_some(k)
+}
+
+/// Normalises three affinity heads into packed local kernels (eq. 6):
+/// `a ← a / (Σ|a| + 1e-6)`, centre `1 − Σa` inserted at the middle tap.
+pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels> {
+    let mut ks = [0usize; 3];
+    let mut hw = None;
+    for (j, h) in heads.iter().enumerate() {
+        let &[hh, ww, c] = g.shape(h.tensor) else {
+            return Err(Error::Shape(format!(
+                "{label}: head {:?} is not a feature map",
+                g.shape(h.tensor)
+            )));
+        };
+        ks[j] = odd_kernel(h.count).ok_or_else(|| {
+            Error::Shape(format!(
+                "{label}: {} neighbour weights are not k²−1 of an odd k",
+                h.count
+            ))
+        })?;
+        if h.offset + h.count > c || hw.is_some_and(|s| s != (hh, ww)) {
+            return Err(Error::Shape(format!(
+                "{label}: head {j} channels {}..{} of {:?}",
+                h.offset,
+                h.offset + h.count,
+                g.shape(h.tensor)
+            )));
+        }
+        hw = Some((hh, ww));
+    }
+    let (h, w) = hw.expect("three heads");
+    let taps: usize = ks.iter().map(|k| k * k).sum();
+    let stride = taps.div_ceil(4) * 4;
+    let out = g.tensor(label, &[h, w, stride], Layout::Hwc);
+    let n = h * w;
+    let mut off = 0;
+    let mut ds = Vec::new();
+    for (j, hd) in heads.iter().enumerate() {
+        let c = g.shape(hd.tensor)[2];
+        let pad = if j == 2 { stride - taps } else { 0 };
+        ds.push(
+            Dispatch::new(affinity_key(), grid(groups(n, 256)))
+                .params_u32(&[
+                    n as u32,
+                    hd.count as u32,
+                    c as u32,
+                    hd.offset as u32,
+                    stride as u32,
+                    off as u32,
+                    pad as u32,
+                    0,
+                ])
+                .read(1, hd.tensor)
+                .write(5, out),
+        );
+        off += ks[j] * ks[j];
+    }
+    g.push(label, ds, (4 * n * taps) as u64);
+    Ok(Kernels { tensor: out, ks })
+}
+
+/// The refinement's maps at full resolution, all `[H, W, ·]`.
+#[derive(Clone, Copy, Debug)]
+pub struct PropagationInputs {
+    /// Packed local kernels.
+    pub kernels: Kernels,
+    /// Confidence φ `[H, W, 3]` (one per kernel size, already × valid).
+    pub phi: TensorId,
+    /// Kernel-size weights β `[H, W, 3]`.
+    pub beta: TensorId,
+    /// The coarse depth D0 `[H, W, 1]`, every state's start.
+    pub d0: TensorId,
+    /// Raw depth `[H, W, 1]`, re-embedded every step.
+    pub raw: TensorId,
+}
+
+/// `steps` propagation steps of the three kernel sizes. Returns `(M, L)`: `Σ β_k D_k` after
+/// `steps / 2` steps (D0 itself when that is 0) and after `steps`. One node; the states
+/// ping-pong between two `[H, W, 4]` tensors.
+pub fn propagate(
+    g: &mut Graph,
+    inp: &PropagationInputs,
+    steps: usize,
+    label: &str,
+) -> Result<(TensorId, TensorId)> {
+    let ks = inp.kernels.ks;
+    let &[h, w, kc] = g.shape(inp.kernels.tensor) else {
+        return Err(Error::Shape(format!(
+            "{label}: kernels are not a feature map"
+        )));
+    };
+    let taps: usize = ks.iter().map(|k| k * k).sum();
+    if kc != taps.div_ceil(4) * 4 || steps == 0 {
+        return Err(Error::Shape(format!(
+            "{label}: {kc} kernel channels for sizes {ks:?}, {steps} steps"
+        )));
+    }
+    for (t, c) in [(inp.phi, 3), (inp.beta, 3), (inp.d0, 1), (inp.raw, 1)] {
+        if g.shape(t) != [h, w, c] {
+            return Err(Error::Shape(format!(
+                "{label}: '{}' is {:?}, expected [{h}, {w}, {c}]",
+                g.info(t).name,
+                g.shape(t)
+            )));
+        }
+    }
+    let n = h * w;
+    let states = [
+        g.tensor(&format!("{label}.state0"), &[h, w, 4], Layout::Hwc),
+        g.tensor(&format!("{label}.state1"), &[h, w, 4], Layout::Hwc),
+    ];
+    let mid = if steps / 2 == 0 {
+        inp.d0
+    } else {
+        g.tensor(&format!("{label}.mid"), &[h, w, 1], Layout::Hwc)
+    };
+    let last = g.tensor(&format!("{label}.last"), &[h, w, 1], Layout::Hwc);
+    let wg = grid(groups(n, 256));
+    let params = [h as u32, w as u32, 0, 0];
+    let mut ds = vec![Dispatch::new(propagate_key(ks, Some("INIT")), wg)
+        .params_u32(&params)
+        .read(1, inp.d0)
+        .write(5, states[0])];
+    for t in 1..=steps {
+        let out_mix = if t == steps {
+            Some(last)
+        } else if t == steps / 2 {
+            Some(mid)
+        } else {
+            None
+        };
+        let mut d = Dispatch::new(propagate_key(ks, out_mix.map(|_| "MIX")), wg)
+            .params_u32(&params)
+            .read(1, states[(t - 1) % 2])
+            .read(2, inp.kernels.tensor)
+            .read(3, inp.phi)
+            .read(4, inp.raw)
+            .write(5, states[t % 2]);
+        if let Some(m) = out_mix {
+            d = d.read(6, inp.beta).write(7, m);
+        }
+        ds.push(d);
+    }
+    g.push(label, ds, (steps * n * (2 * taps + 9)) as u64);
+    Ok((mid, last))
+}

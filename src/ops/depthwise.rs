@@ -1,0 +1,98 @@
+//! Depthwise 3×3 convolution (groups = C, stride 1, pad 1) with bias and optional ReLU: CMX
+//! ChannelEmbed's `channel_embed.1` (followed by its ReLU, fused here).
+
+use crate::error::{Error, Result};
+use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::shader::{Defines, KernelKey};
+
+/// A depthwise 3×3 layer's weights, re-laid out to `[9, C]`.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthwiseWeight {
+    /// `[9, C]`: tap `ky·3 + kx` major.
+    pub w: TensorId,
+    /// `[C]` (zeros when the layer has none).
+    pub bias: TensorId,
+    /// Channels.
+    pub c: usize,
+}
+
+fn kernel(vec4: bool, relu: bool) -> KernelKey {
+    let mut d = Defines::new();
+    d.flag_if("VEC4", vec4).flag_if("RELU", relu);
+    KernelKey::new("depthwise", d)
+}
+
+/// Every variant, for validation.
+pub fn variants() -> Vec<KernelKey> {
+    (0..4).map(|b| kernel(b & 1 != 0, b & 2 != 0)).collect()
+}
+
+/// Re-lays out a PyTorch depthwise weight `[C, 1, 3, 3]` (and bias `[C]`).
+pub fn depthwise_weight(
+    g: &mut Graph,
+    name: &str,
+    weight: &[f32],
+    bias: Option<&[f32]>,
+) -> Result<DepthwiseWeight> {
+    if weight.len() % 9 != 0 || weight.is_empty() {
+        return Err(Error::Tensor {
+            name: format!("{name}.weight"),
+            reason: format!("has {} values, expected [C, 1, 3, 3]", weight.len()),
+        });
+    }
+    let c = weight.len() / 9;
+    let mut packed = vec![0.0f32; 9 * c];
+    for ch in 0..c {
+        for t in 0..9 {
+            packed[t * c + ch] = weight[ch * 9 + t];
+        }
+    }
+    let b = match bias {
+        Some(b) if b.len() != c => {
+            return Err(Error::Tensor {
+                name: format!("{name}.bias"),
+                reason: format!("has {} values, expected {c}", b.len()),
+            })
+        }
+        Some(b) => b.to_vec(),
+        None => vec![0.0; c],
+    };
+    Ok(DepthwiseWeight {
+        w: g.weight(&format!("{name}.weight"), &[9, c], Layout::Packed, packed)?,
+        bias: g.weight(&format!("{name}.bias"), &[c], Layout::RowMajor, b)?,
+        c,
+    })
+}
+
+/// `relu?(depthwise3x3(x) + bias)` for `x` of shape `[H, W, C]`.
+pub fn depthwise3x3(
+    g: &mut Graph,
+    x: TensorId,
+    w: &DepthwiseWeight,
+    relu: bool,
+    label: &str,
+) -> Result<TensorId> {
+    let &[h, wd, c] = g.shape(x) else {
+        return Err(Error::Shape(format!(
+            "{label}: input {:?} is not a feature map [H, W, C]",
+            g.shape(x)
+        )));
+    };
+    if c != w.c {
+        return Err(Error::Shape(format!(
+            "{label}: input has {c} channels, the layer {}",
+            w.c
+        )));
+    }
+    let vec4 = c.is_multiple_of(4);
+    let lanes = if vec4 { 4 } else { 1 };
+    let out = g.tensor(label, &[h, wd, c], Layout::Hwc);
+    let d = Dispatch::new(kernel(vec4, relu), grid(groups(h * wd * c / lanes, 256)))
+        .params_u32(&[h as u32, wd as u32, c as u32, 0])
+        .read(1, x)
+        .read(2, w.w)
+        .read(3, w.bias)
+        .write(5, out);
+    g.push(label, vec![d], (18 * h * wd * c) as u64);
+    Ok(out)
+}

@@ -1,0 +1,331 @@
+//! Convolution throughput (implicit GEMM) against the plain GEMM ceiling, in one run.
+//!
+//! Cases: the UPerNet 3×3 convs of the paper configuration at 224×224 (fpn_convs 512→512 and
+//! fpn_bottleneck 2048→512 at 56×56, the latter both as a conv over a materialised concatenation
+//! and with the four levels read and resized inside the A-read), the same for the tiny
+//! configuration, the full-resolution refinement convs, and plain GEMMs of the same M×K×N.
+
+use dcirnet::graph::{Graph, PreparedGraph, TensorId};
+use dcirnet::ops::conv::{self, ConvParams, ConvSpec, Segment};
+use dcirnet::ops::gemm::{self, Act};
+use dcirnet::ops::resize;
+use dcirnet::{GpuContext, KernelProfile};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use std::time::{Duration, Instant};
+
+fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+}
+
+/// What one case builds.
+enum Case {
+    /// A k×k conv, stride 1, same padding, ReLU, on an `h × w × cin` map.
+    Conv {
+        h: usize,
+        w: usize,
+        cin: usize,
+        cout: usize,
+        k: usize,
+    },
+    /// A 3×3 conv over `levels` maps of `c` channels, level i at `(h >> i) × (w >> i)`, resized
+    /// to `h × w`: fused (read through the A-read) or materialised (concat, then one conv).
+    Cat {
+        h: usize,
+        w: usize,
+        c: usize,
+        levels: usize,
+        cout: usize,
+        fused: bool,
+    },
+    /// A plain GEMM.
+    Gemm { m: usize, k: usize, n: usize },
+}
+
+impl Case {
+    fn name(&self) -> String {
+        match *self {
+            Case::Conv { h, w, cin, cout, k } => format!("conv {k}x{k} {cin}->{cout} @{h}x{w}"),
+            Case::Cat {
+                h,
+                w,
+                c,
+                levels,
+                cout,
+                fused,
+            } => format!(
+                "cat{levels}x{c}->{cout} @{h}x{w} {}",
+                if fused { "fused" } else { "materialised" }
+            ),
+            Case::Gemm { m, k, n } => format!("gemm {m}x{k}x{n}"),
+        }
+    }
+
+    /// Builds the graph; returns it with its inputs.
+    fn build(
+        &self,
+        profile: KernelProfile,
+        rng: &mut SmallRng,
+    ) -> Result<(Graph, Vec<TensorId>), String> {
+        let e = |e: dcirnet::Error| e.to_string();
+        let mut g = Graph::new(profile);
+        let out;
+        let mut inputs = Vec::new();
+        match *self {
+            Case::Conv { h, w, cin, cout, k } => {
+                let x = g.input("x", &[h, w, cin]);
+                let cw = conv::conv_weight(
+                    &mut g,
+                    "w",
+                    &[cout, cin, k, k],
+                    &random(cout * cin * k * k, rng),
+                    Some(&random(cout, rng)),
+                    None,
+                )
+                .map_err(e)?;
+                out = conv::conv2d(&mut g, x, &cw, ConvSpec::same(k, Act::Relu), "conv")
+                    .map_err(e)?;
+                inputs.push(x);
+            }
+            Case::Cat {
+                h,
+                w,
+                c,
+                levels,
+                cout,
+                fused,
+            } => {
+                for l in 0..levels {
+                    inputs.push(g.input(&format!("x{l}"), &[(h >> l).max(1), (w >> l).max(1), c]));
+                }
+                let cin = c * levels;
+                let p = ConvParams::new(
+                    "w",
+                    &[cout, cin, 3, 3],
+                    random(cout * cin * 9, rng),
+                    Some(random(cout, rng)),
+                )
+                .map_err(e)?;
+                let spec = ConvSpec::same(3, Act::Relu);
+                if fused {
+                    let segs = vec![Segment { cin: c, padded: c }; levels];
+                    let cw = conv::conv_weight_from(&mut g, "w", &p, &segs, 1).map_err(e)?;
+                    let ins: Vec<conv::ConvInput> = inputs.iter().map(|&t| t.into()).collect();
+                    out = conv::conv2d_cat(&mut g, &ins, Some((h, w)), &cw, spec, "conv")
+                        .map_err(e)?;
+                } else {
+                    let seg = [Segment { cin, padded: cin }];
+                    let cw = conv::conv_weight_from(&mut g, "w", &p, &seg, 1).map_err(e)?;
+                    let cat = resize::concat(&mut g, &inputs, (h, w), 4, "cat").map_err(e)?;
+                    out = conv::conv2d(&mut g, cat, &cw, spec, "conv").map_err(e)?;
+                }
+            }
+            Case::Gemm { m, k, n } => {
+                let a = g.input("a", &[m, k]);
+                let lw =
+                    gemm::linear_weight(&mut g, "w", &random(n * k, rng), n, k, None).map_err(e)?;
+                out = gemm::linear(&mut g, a, &lw, gemm::Epilogue::default(), "gemm").map_err(e)?;
+                inputs.push(a);
+            }
+        }
+        g.mark_output(out);
+        Ok((g, inputs))
+    }
+}
+
+/// (seconds per run, seconds of the first run: shader JIT included, FLOP).
+fn time_case(ctx: &GpuContext, case: &Case, min: Duration) -> Result<(f64, f64, f64), String> {
+    let mut rng = SmallRng::seed_from_u64(1);
+    let (g, inputs) = case.build(ctx.profile(), &mut rng)?;
+    let flop = g.flops() as f64;
+    let p = PreparedGraph::new(ctx, &g, "bench").map_err(|e| e.to_string())?;
+    for t in inputs {
+        let n = p.info(t).len();
+        p.write_input(ctx.queue(), t, &random(n, &mut rng))
+            .map_err(|e| e.to_string())?;
+    }
+    let run = |reps: usize| -> Result<f64, String> {
+        let mut enc = ctx.device().create_command_encoder(&Default::default());
+        for _ in 0..reps {
+            p.encode(&mut enc);
+        }
+        let t = Instant::now();
+        ctx.queue().submit([enc.finish()]);
+        ctx.wait_idle().map_err(|e| e.to_string())?;
+        Ok(t.elapsed().as_secs_f64())
+    };
+    let first = run(1)?;
+    let once = run(1)?;
+    let reps = ((min.as_secs_f64() / once.max(1e-6)) as usize).clamp(1, 1000);
+    let per = if reps == 1 {
+        once
+    } else {
+        run(reps)? / reps as f64
+    };
+    Ok((per, first, flop))
+}
+
+/// The cases; `--quick` keeps the small ones.
+fn cases(quick: bool) -> Vec<Case> {
+    let mut v = vec![
+        // Tiny configuration (decoder 64 channels, Cr 16) at 224x224.
+        Case::Conv {
+            h: 56,
+            w: 56,
+            cin: 64,
+            cout: 64,
+            k: 3,
+        },
+        Case::Conv {
+            h: 56,
+            w: 56,
+            cin: 256,
+            cout: 64,
+            k: 3,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 64,
+            levels: 4,
+            cout: 64,
+            fused: false,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 64,
+            levels: 4,
+            cout: 64,
+            fused: true,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 16,
+            k: 3,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 80,
+            k: 3,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 48,
+            k: 3,
+        },
+        Case::Conv {
+            h: 56,
+            w: 56,
+            cin: 32,
+            cout: 3,
+            k: 7,
+        },
+        Case::Gemm {
+            m: 3136,
+            k: 576,
+            n: 64,
+        },
+        Case::Gemm {
+            m: 3136,
+            k: 2304,
+            n: 64,
+        },
+    ];
+    if !quick {
+        v.extend([
+            // Paper configuration at 224x224.
+            Case::Conv {
+                h: 56,
+                w: 56,
+                cin: 512,
+                cout: 512,
+                k: 3,
+            },
+            Case::Gemm {
+                m: 3136,
+                k: 4608,
+                n: 512,
+            },
+            Case::Conv {
+                h: 56,
+                w: 56,
+                cin: 2048,
+                cout: 512,
+                k: 3,
+            },
+            Case::Cat {
+                h: 56,
+                w: 56,
+                c: 512,
+                levels: 4,
+                cout: 512,
+                fused: false,
+            },
+            Case::Cat {
+                h: 56,
+                w: 56,
+                c: 512,
+                levels: 4,
+                cout: 512,
+                fused: true,
+            },
+            Case::Conv {
+                h: 224,
+                w: 224,
+                cin: 32,
+                cout: 32,
+                k: 3,
+            },
+            Case::Gemm {
+                m: 1024,
+                k: 1024,
+                n: 1024,
+            },
+        ]);
+    }
+    v
+}
+
+/// Runs the benchmark and prints the table.
+pub fn run(args: &[String]) -> Result<(), String> {
+    let profiles: Vec<KernelProfile> = match crate::flag(args, "--profile").unwrap_or("cpu") {
+        "both" => KernelProfile::ALL.to_vec(),
+        p => vec![p.parse()?],
+    };
+    let min = Duration::from_secs_f64(
+        crate::flag(args, "--min-seconds")
+            .unwrap_or("1")
+            .parse()
+            .map_err(|_| "bad --min-seconds")?,
+    );
+    let quick = args.iter().any(|a| a == "--quick");
+    let base = GpuContext::new().map_err(|e| e.to_string())?;
+    println!("adapter: {}", base.adapter_summary());
+    println!(
+        "{:>8} {:>40} {:>9} {:>10} {:>10} {:>12}",
+        "profile", "case", "GFLOP", "ms", "GFLOP/s", "first run s"
+    );
+    for &profile in &profiles {
+        let ctx = base.with_profile(profile);
+        for case in cases(quick) {
+            let (per, first, flop) = time_case(&ctx, &case, min)?;
+            println!(
+                "{:>8} {:>40} {:>9.3} {:>10.2} {:>10.2} {:>12.2}",
+                profile.name(),
+                case.name(),
+                flop / 1e9,
+                per * 1e3,
+                flop / per / 1e9,
+                first
+            );
+        }
+    }
+    Ok(())
+}
