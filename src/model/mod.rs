@@ -1,0 +1,8 @@
+//! The network, in modules named as in the architecture document: configuration, weights, the
+//! Swin backbone branches, fusion, decoder and refinement.
+
+pub mod config;
+pub mod weights;
+
+pub use config::{DcirConfig, FusionGate, FusionMode};
+pub use weights::WeightStore;

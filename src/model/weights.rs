@@ -1,0 +1,219 @@
+//! Named weights from a safetensors file, in PyTorch's state-dict names and layouts.
+//!
+//! Float tensors may be stored as f32, f16 or bf16; all are returned as f32. Every lookup checks
+//! the shape, and [`WeightStore::check`] lists everything missing, unexpected or mis-shaped at once.
+
+use super::config::{DcirConfig, CONFIG_KEY, FORMAT};
+use crate::error::{Error, Result};
+use safetensors::{Dtype, SafeTensors};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// The tensors of a weights file, decoded to f32 on demand.
+pub struct WeightStore {
+    origin: PathBuf,
+    bytes: Vec<u8>,
+    shapes: BTreeMap<String, (Vec<usize>, Dtype)>,
+    metadata: BTreeMap<String, String>,
+    used: Mutex<BTreeSet<String>>,
+}
+
+impl WeightStore {
+    /// Reads a safetensors file.
+    pub fn open(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|e| Error::File {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
+        Self::from_bytes(bytes, path)
+    }
+
+    /// Parses safetensors bytes; `origin` names them in errors.
+    pub fn from_bytes(bytes: Vec<u8>, origin: &Path) -> Result<Self> {
+        let file_err = |reason: String| Error::File {
+            path: origin.into(),
+            reason,
+        };
+        let (_, meta) = SafeTensors::read_metadata(&bytes)
+            .map_err(|e| file_err(format!("not a safetensors file: {e}")))?;
+        let metadata: BTreeMap<String, String> = meta
+            .metadata()
+            .as_ref()
+            .map(|m| m.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+            .unwrap_or_default();
+        let st = SafeTensors::deserialize(&bytes)
+            .map_err(|e| file_err(format!("corrupt safetensors file: {e}")))?;
+        let shapes = st
+            .tensors()
+            .into_iter()
+            .map(|(name, view)| (name, (view.shape().to_vec(), view.dtype())))
+            .collect();
+        Ok(WeightStore {
+            origin: origin.into(),
+            bytes,
+            shapes,
+            metadata,
+            used: Mutex::new(BTreeSet::new()),
+        })
+    }
+
+    /// The file the weights came from.
+    pub fn origin(&self) -> &Path {
+        &self.origin
+    }
+
+    /// The configuration stored in the metadata (`dcirnet.config`), checking `format`.
+    pub fn config(&self) -> Result<DcirConfig> {
+        let err = |reason: String| Error::File {
+            path: self.origin.clone(),
+            reason,
+        };
+        match self.metadata.get("format") {
+            Some(f) if f == FORMAT => {}
+            Some(f) => return Err(err(format!("weights format '{f}', expected '{FORMAT}'"))),
+            None => {
+                return Err(err(format!(
+                    "no 'format' metadata: not a dcirnet weights file (expected '{FORMAT}')"
+                )))
+            }
+        }
+        let json = self
+            .metadata
+            .get(CONFIG_KEY)
+            .ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata")))?;
+        DcirConfig::from_json(json).map_err(|e| err(e.to_string()))
+    }
+
+    /// Every tensor name in the file.
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.shapes.keys().map(String::as_str)
+    }
+
+    /// The stored shape of `name`, if present.
+    pub fn shape(&self, name: &str) -> Option<&[usize]> {
+        self.shapes.get(name).map(|(s, _)| s.as_slice())
+    }
+
+    /// The tensor `name` as f32, checking that it has `shape`.
+    pub fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let err = |reason: String| Error::Tensor {
+            name: format!("{name} (in {})", self.origin.display()),
+            reason,
+        };
+        let (stored, _) = self
+            .shapes
+            .get(name)
+            .ok_or_else(|| err("is missing".into()))?;
+        if stored != shape {
+            return Err(err(format!("has shape {stored:?}, expected {shape:?}")));
+        }
+        self.used
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(name.to_string());
+        self.decode(name)
+    }
+
+    /// The tensor `name` as f32 with whatever shape it has.
+    pub fn get_any(&self, name: &str) -> Result<(Vec<usize>, Vec<f32>)> {
+        let shape = self
+            .shape(name)
+            .ok_or_else(|| Error::Tensor {
+                name: format!("{name} (in {})", self.origin.display()),
+                reason: "is missing".into(),
+            })?
+            .to_vec();
+        let data = self.get(name, &shape)?;
+        Ok((shape, data))
+    }
+
+    fn decode(&self, name: &str) -> Result<Vec<f32>> {
+        let st = SafeTensors::deserialize(&self.bytes).map_err(|e| Error::File {
+            path: self.origin.clone(),
+            reason: e.to_string(),
+        })?;
+        let view = st.tensor(name).map_err(|e| Error::Tensor {
+            name: name.into(),
+            reason: e.to_string(),
+        })?;
+        let raw = view.data();
+        let out = match view.dtype() {
+            Dtype::F32 => raw
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect(),
+            Dtype::F16 => raw
+                .chunks_exact(2)
+                .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+                .collect(),
+            Dtype::BF16 => raw
+                .chunks_exact(2)
+                .map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32())
+                .collect(),
+            Dtype::F64 => raw
+                .chunks_exact(8)
+                .map(|b| f64::from_le_bytes(b.try_into().unwrap()) as f32)
+                .collect(),
+            Dtype::I64 => raw
+                .chunks_exact(8)
+                .map(|b| i64::from_le_bytes(b.try_into().unwrap()) as f32)
+                .collect(),
+            other => {
+                return Err(Error::Tensor {
+                    name: name.into(),
+                    reason: format!("has unsupported dtype {other:?}"),
+                });
+            }
+        };
+        Ok(out)
+    }
+
+    /// Compares the file against the `expected` names and shapes; the error lists every missing,
+    /// unexpected and mis-shaped tensor. Names in `ignored` may be present or not
+    /// (`num_batches_tracked`, `relative_position_index`).
+    pub fn check(
+        &self,
+        expected: &BTreeMap<String, Vec<usize>>,
+        ignored: &dyn Fn(&str) -> bool,
+    ) -> Result<()> {
+        let mut missing = Vec::new();
+        let mut misshaped = Vec::new();
+        for (name, shape) in expected {
+            match self.shapes.get(name) {
+                None => missing.push(name.clone()),
+                Some((s, _)) if s != shape => {
+                    misshaped.push(format!("{name}: {s:?}, expected {shape:?}"))
+                }
+                _ => {}
+            }
+        }
+        let unexpected: Vec<&String> = self
+            .shapes
+            .keys()
+            .filter(|n| !expected.contains_key(*n) && !ignored(n))
+            .collect();
+        if missing.is_empty() && misshaped.is_empty() && unexpected.is_empty() {
+            return Ok(());
+        }
+        let list = |v: Vec<String>| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        Err(Error::File {
+            path: self.origin.clone(),
+            reason: format!(
+                "weights do not match the configuration: {} missing [{}]; {} unexpected [{}]; {} mis-shaped [{}]",
+                missing.len(),
+                list(missing.clone()),
+                unexpected.len(),
+                list(unexpected.iter().map(|s| s.to_string()).collect()),
+                misshaped.len(),
+                list(misshaped.clone())
+            ),
+        })
+    }
+}
