@@ -487,12 +487,44 @@ def check_export():
           f"SwinDRNet-style dict: loaded {len(rep3['loaded'])}, skipped {[k for k, _ in rep3['skipped']]}")
 
 
+def check_goldens():
+    section("committed goldens reproduce (tests/golden)")
+    import hashlib
+    from safetensors import safe_open
+    gdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "golden")
+    wpath = os.path.join(gdir, "tiny_weights.safetensors")
+    if not os.path.exists(wpath):
+        print("  info  no goldens yet (run make_goldens.py)")
+        return
+    wsha = hashlib.sha256(open(wpath, "rb").read()).hexdigest()
+    m64, cfg, meta = load_dcirnet_safetensors(wpath, torch.float64)
+    check(cfg == DcirConfig.tiny() and meta["format"] == "dcirnet/1", "tiny_weights.safetensors: dcirnet/1, tiny config")
+    with safe_open(wpath, framework="pt") as f:
+        dts = {str(f.get_tensor(k).dtype) for k in f.keys()}
+        g3 = f.get_tensor("refine.cspn.weight3x3.conv.1.conv.bn.weight")
+    check(dts == {"torch.float16", "torch.int64"} and bool((g3.abs() > 0.1).all()),
+          f"weights stored f16/int64 ({sorted(dts)}); affinity heads' 2nd BN gamma non-zero "
+          f"(min |gamma| {float(g3.abs().min()):.3f})")
+    for fn in sorted(os.listdir(gdir)):
+        if not re.match(r"tiny_\d+x\d+\.safetensors$", fn):
+            continue
+        with safe_open(os.path.join(gdir, fn), framework="pt") as f:
+            gm = f.metadata()
+            t = {k: f.get_tensor(k) for k in f.keys()}
+        with torch.no_grad():
+            _, _, aux = m64(t["rgb"].double(), t["depth_raw"].double(), return_aux=True)
+        worst = max(maxrel(t[k], aux[k].float()) for k in t if k not in ("rgb", "depth_raw"))
+        check(gm.get("weights_sha256") == wsha and worst <= 1e-7,
+              f"{fn}: {len(t) - 2} outputs recomputed in f64 match the stored f32 (max rel {worst:.1e}); "
+              f"weights sha256 matches")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the timm / torchvision comparisons")
     args = ap.parse_args()
     steps = [check_param_counts, check_config_and_names, check_swin_semantics, check_refine_and_fusion,
-             check_folding, check_loss, check_export]
+             check_folding, check_loss, check_export, check_goldens]
     if not args.quick:
         steps += [check_timm, check_torchvision]
     for s in steps:

@@ -42,18 +42,51 @@ def tensors_for_export(state_dict: Mapping[str, torch.Tensor], dtype: str = "f32
     return out
 
 
+_ST_DTYPE = {torch.float32: "F32", torch.float16: "F16", torch.float64: "F64", torch.int64: "I64",
+             torch.int32: "I32", torch.uint8: "U8", torch.bool: "BOOL"}
+
+
+def save_safetensors(tensors: Mapping[str, torch.Tensor], path: str,
+                     metadata: Optional[Dict[str, str]] = None) -> None:
+    """Byte-deterministic safetensors writer.  (safetensors' own writer keeps the metadata in a Rust
+    HashMap, whose order, and so the file bytes, changes from run to run.)  Tensors are sorted by
+    name, metadata keys are sorted, the JSON header is space-padded to a multiple of 8 bytes."""
+    header, chunks, off = {}, [], 0
+    if metadata:
+        header["__metadata__"] = {k: str(metadata[k]) for k in sorted(metadata)}
+    for name in sorted(tensors):
+        t = tensors[name].detach().cpu().contiguous()
+        if t.dtype not in _ST_DTYPE:
+            raise TypeError(f"{name}: unsupported dtype {t.dtype}")
+        raw = t.view(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b""
+        if t.dtype == torch.bool:
+            raw = t.to(torch.uint8).view(-1).numpy().tobytes()
+        header[name] = {"dtype": _ST_DTYPE[t.dtype], "shape": list(t.shape),
+                        "data_offsets": [off, off + len(raw)]}
+        chunks.append(raw)
+        off += len(raw)
+    h = json.dumps(header, separators=(",", ":")).encode()
+    h += b" " * ((8 - len(h) % 8) % 8)
+    if sys.byteorder != "little":
+        raise RuntimeError("big-endian hosts are not supported")
+    with open(path, "wb") as f:
+        f.write(len(h).to_bytes(8, "little"))
+        f.write(h)
+        for c in chunks:
+            f.write(c)
+
+
 def save_dcirnet_safetensors(model_or_state: "DcirNet | Mapping[str, torch.Tensor]", cfg: DcirConfig,
                              path: str, dtype: str = "f32",
                              extra_metadata: Optional[Dict[str, str]] = None) -> Dict[str, torch.Tensor]:
     """Writes `path`; returns the tensors as written (e.g. f16-rounded)."""
-    from safetensors.torch import save_file
     sd = model_or_state.state_dict() if isinstance(model_or_state, torch.nn.Module) else model_or_state
     _check_names(sd, cfg)
     tensors = tensors_for_export(sd, dtype)
     meta = {"format": FORMAT, CONFIG_KEY: cfg.to_json()}
     if extra_metadata:
         meta.update(extra_metadata)
-    save_file(tensors, path, metadata=meta)
+    save_safetensors(tensors, path, meta)
     return tensors
 
 

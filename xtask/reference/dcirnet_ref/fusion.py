@@ -91,5 +91,5 @@ class CrossModalFusion(nn.Module):
         X = torch.cat([R2, D2], 1) if self.mode == "concat" else R2 + D2
         P = self.channel_emb(X)                                                           # eq. 5
         if return_aux:
-            return P, {"G": g, "A_rgb": A_rgb, "A_dep": A_dep}
+            return P, {"gate": g, "A_rgb": A_rgb, "A_dep": A_dep}
         return P
