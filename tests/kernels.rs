@@ -199,3 +199,98 @@ fn add_matches_reference() {
         assert_close(&got, &cpu::add(&a, &b), 0.0, &format!("add n={n}"));
     }
 }
+
+fn check_attention(
+    profile: KernelProfile,
+    h: usize,
+    w: usize,
+    heads: usize,
+    shift: usize,
+    salt: u64,
+) {
+    let mut r = rng(salt);
+    let c = heads * 32;
+    let qkv = values(&mut r, h * w * 3 * c, 1.0);
+    let bias = values(&mut r, 3 * c, 1.0);
+    let table = values(&mut r, 169 * heads, 2.0);
+    let mut g = Graph::new(profile);
+    let tq = g.input("qkv", &[h * w, 3 * c]);
+    let tb = g
+        .weight(
+            "qkv.bias",
+            &[3 * c],
+            dcirnet::graph::Layout::RowMajor,
+            bias.clone(),
+        )
+        .unwrap();
+    let tt = g
+        .weight(
+            "rpb",
+            &[169, heads],
+            dcirnet::graph::Layout::RowMajor,
+            table.clone(),
+        )
+        .unwrap();
+    let grid = dcirnet::ops::attention::WindowGrid { h, w, shift };
+    let out =
+        dcirnet::ops::attention::window_attention(&mut g, tq, tb, tt, heads, grid, "attn").unwrap();
+    g.mark_output(out);
+    let got = run(profile, &g, &[(tq, &qkv)], out);
+    let want = cpu::attention::window_attention(&qkv, &bias, &table, heads, h, w, shift);
+    assert_close(
+        &got,
+        &want,
+        TOL,
+        &format!("{profile} attention {h}x{w} heads={heads} shift={shift}"),
+    );
+}
+
+#[test]
+fn window_attention_matches_reference() {
+    let mut r = rng(500);
+    // Grids that pad (Hp > h), exact multiples of 7, a single window, and one smaller than a window.
+    let grids = [
+        (size(&mut r, 8, 20), size(&mut r, 8, 27)),
+        (14, 14),
+        (7, 7),
+        (4, 7),
+        (1, 1),
+        (15, 20),
+    ];
+    for (i, &(h, w)) in grids.iter().enumerate() {
+        for shift in [0, 3] {
+            let heads = 1 + (i % 3);
+            check_attention(KernelProfile::Cpu, h, w, heads, shift, 510 + i as u64);
+        }
+    }
+}
+
+#[test]
+fn space_to_depth_matches_reference() {
+    let mut r = rng(600);
+    for (h, w, c, b) in [
+        (
+            size(&mut r, 1, 30),
+            size(&mut r, 1, 30),
+            size(&mut r, 1, 9),
+            2,
+        ),
+        (15, 20, 8, 2),
+        (126, 224, 3, 4),
+        (7, 5, 1, 4),
+    ] {
+        let x = values(&mut r, h * w * c, 1.0);
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let tx = g.input("x", &[h * w, c]);
+        let out =
+            dcirnet::ops::space_to_depth::space_to_depth(&mut g, tx, (h, w), b, "s2d").unwrap();
+        g.mark_output(out);
+        let got = run(KernelProfile::Cpu, &g, &[(tx, &x)], out);
+        assert_close(
+            &got,
+            &cpu::space_to_depth::space_to_depth(&x, h, w, c, b),
+            0.0,
+            &format!("space_to_depth {h}x{w}x{c} b={b}"),
+        );
+    }
+}

@@ -1,8 +1,10 @@
 //! CPU ports of the kernels, written for clarity and accumulated in f64: the oracles of the GPU
 //! tests (and of nothing else: they are not a fast path).
 
+pub mod attention;
 pub mod gemm;
 pub mod layernorm;
+pub mod space_to_depth;
 
 /// Exact GELU, `0.5·x·(1 + erf(x/√2))`, in f64.
 pub fn gelu(x: f64) -> f64 {

@@ -140,7 +140,7 @@ impl DcirConfig {
             ));
         }
         for (i, &h) in self.num_heads.iter().enumerate() {
-            if h == 0 || self.stage_channels(i) % h != 0 {
+            if h == 0 || !self.stage_channels(i).is_multiple_of(h) {
                 return bad(format!(
                     "stage {i} has {} channels, not divisible by {h} heads",
                     self.stage_channels(i)

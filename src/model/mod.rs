@@ -1,7 +1,9 @@
 //! The network, in modules named as in the architecture document: configuration, weights, the
 //! Swin backbone branches, fusion, decoder and refinement.
 
+pub mod backbone;
 pub mod config;
+pub mod layers;
 pub mod weights;
 
 pub use config::{DcirConfig, FusionGate, FusionMode};

@@ -2,9 +2,11 @@
 //! `shaders/`). Each op function adds a node to a [`Graph`](crate::graph::Graph) and returns the
 //! tensor it writes; each family lists its shader variants for validation.
 
+pub mod attention;
 pub mod elementwise;
 pub mod gemm;
 pub mod layernorm;
+pub mod space_to_depth;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelKey;
@@ -18,5 +20,7 @@ pub fn all_variants() -> Vec<KernelKey> {
         v.extend(layernorm::variants(profile));
     }
     v.extend(elementwise::variants());
+    v.extend(attention::variants());
+    v.extend(space_to_depth::variants());
     v
 }

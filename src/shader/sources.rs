@@ -7,10 +7,23 @@ macro_rules! table {
 }
 
 /// Kernels: one file per kernel family and profile.
-const SHADERS: &[(&str, &str)] = table!["gemm_cpu", "gemm_gpu", "layernorm", "elementwise",];
+#[rustfmt::skip]
+const SHADERS: &[(&str, &str)] = table![
+    "elementwise",
+    "gemm_cpu",
+    "gemm_gpu",
+    "layernorm",
+    "space_to_depth",
+    "window_attention",
+];
 
 /// Snippets shared between kernels (`#import name`).
-const SNIPPETS: &[(&str, &str)] = table!["shared/gelu", "shared/epilogue", "shared/grid",];
+#[rustfmt::skip]
+const SNIPPETS: &[(&str, &str)] = table![
+    "shared/epilogue",
+    "shared/gelu",
+    "shared/grid",
+];
 
 /// Names of every kernel source.
 pub fn shader_names() -> impl Iterator<Item = &'static str> {

@@ -55,3 +55,40 @@ pub fn assert_close(got: &[f32], want: &[f32], tol: f64, case: &str) {
         "{case}: max |gpu - ref| / max |ref| = {err:.3e} > {tol:.0e}"
     );
 }
+
+/// The committed goldens of the PyTorch reference (`xtask/reference/make_goldens.py`).
+pub mod golden {
+    use dcirnet::model::WeightStore;
+    use std::path::PathBuf;
+
+    /// The sizes the goldens cover: DREDS 224×224, TransCG 240×320, DREDS native 126×224.
+    pub const SIZES: [(usize, usize); 3] = [(224, 224), (240, 320), (126, 224)];
+
+    fn dir() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
+    }
+
+    /// The tiny configuration's seeded random weights.
+    pub fn weights() -> WeightStore {
+        WeightStore::open(&dir().join("tiny_weights.safetensors"))
+            .expect("tests/golden/tiny_weights.safetensors")
+    }
+
+    /// Inputs and reference outputs at one size.
+    pub fn at(h: usize, w: usize) -> WeightStore {
+        WeightStore::open(&dir().join(format!("tiny_{h}x{w}.safetensors"))).expect("golden file")
+    }
+
+    /// A `[1, C, h, w]` tensor of the golden, as channels-last `[h·w, C]`.
+    pub fn hwc(store: &WeightStore, name: &str) -> (Vec<f32>, usize) {
+        let (shape, data) = store.get_any(name).expect("golden tensor");
+        let (c, hw) = (shape[1], shape[2] * shape[3]);
+        let mut out = vec![0.0; data.len()];
+        for ch in 0..c {
+            for p in 0..hw {
+                out[p * c + ch] = data[ch * hw + p];
+            }
+        }
+        (out, c)
+    }
+}

@@ -1,0 +1,126 @@
+// Fused (shifted) window attention of a Swin block, on the token layout [h·w, ·]:
+// - the zero padding of the token grid to (Hp, Wp), the cyclic shift and the window partition are
+//   index arithmetic: no rolled or padded copy is made;
+// - padded tokens are attended as keys with k = b_k and v = b_v (what a zero token gives after
+//   the qkv Linear), and never computed as queries (their outputs would be cropped);
+// - the relative position bias is read from the 169 x heads table, the shift mask (-100 between
+//   regions of the rolled, padded grid) is computed from region ids, the softmax stays in registers;
+// - outputs go straight back to each query's original token (window reverse, un-shift, crop).
+// q must come pre-scaled by head_dim^-0.5 (folded into the qkv weights at load).
+// One invocation per (window, head, query). Define HD: head dimension (a multiple of 4).
+#import grid
+
+struct Params {
+    h: u32,
+    w: u32,
+    hp: u32,
+    wp: u32,
+    c: u32,
+    heads: u32,
+    shift: u32,
+    total: u32,
+}
+
+@group(0) @binding(0) var<uniform> p: Params;
+// [h·w, 3C]: q | k | v, head-major inside each.
+@group(0) @binding(1) var<storage, read> qkv: array<vec4<f32>>;
+// [169, heads]
+@group(0) @binding(2) var<storage, read> rpb: array<f32>;
+// [3C]: the qkv bias, for padded keys.
+@group(0) @binding(3) var<storage, read> qkv_bias: array<vec4<f32>>;
+// [h·w, C]
+@group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
+
+const WS: u32 = 7u;
+const NONE: u32 = 0xffffffffu;
+
+// Region label of a rolled-grid coordinate for the shift mask (spec 4.5).
+fn label(r: u32, n: u32) -> u32 {
+    return select(select(2u, 1u, r < n - p.shift), 0u, r < n - WS);
+}
+
+// The original token under rolled-grid position (rr, cc), or NONE for padding.
+fn token_at(rr: u32, cc: u32) -> u32 {
+    let r = (rr + p.shift) % p.hp;
+    let c = (cc + p.shift) % p.wp;
+    return select(NONE, r * p.w + c, r < p.h && c < p.w);
+}
+
+@compute @workgroup_size(64, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let inv = linear_group(wid, nwg) * 64u + lid.x;
+    if (inv >= p.total) {
+        return;
+    }
+    let qi = inv % 49u;
+    let head = (inv / 49u) % p.heads;
+    let win = inv / (49u * p.heads);
+    let wcols = p.wp / WS;
+    let wr = (win / wcols) * WS;
+    let wc = (win % wcols) * WS;
+    let qy = qi / WS;
+    let qx = qi % WS;
+    let qtok = token_at(wr + qy, wc + qx);
+    if (qtok == NONE) {
+        return;
+    }
+    let c4 = p.c / 4u;
+    let row4 = 3u * c4;
+    let hofs = head * (${HD}u / 4u);
+    let qbase = qtok * row4 + hofs;
+#for D in 0..HD4
+    let q${D} = qkv[qbase + ${D}u];
+#endfor
+    // Score of a padded key (k = b_k), the same for every padded key.
+    var pad_score = 0.0;
+#for D in 0..HD4
+    pad_score += dot(q${D}, qkv_bias[c4 + hofs + ${D}u]);
+#endfor
+    let masked = p.shift > 0u;
+    let qreg = label(wr + qy, p.hp) * 3u + label(wc + qx, p.wp);
+    var s: array<f32, 49>;
+    var mx = -3.0e38;
+    for (var j = 0u; j < 49u; j++) {
+        let ky = j / WS;
+        let kx = j % WS;
+        let ktok = token_at(wr + ky, wc + kx);
+        var score = pad_score;
+        if (ktok != NONE) {
+            let kb = ktok * row4 + c4 + hofs;
+            score = 0.0;
+#for D in 0..HD4
+            score += dot(q${D}, qkv[kb + ${D}u]);
+#endfor
+        }
+        score += rpb[((qy + 6u - ky) * 13u + (qx + 6u - kx)) * p.heads + head];
+        if (masked && label(wr + ky, p.hp) * 3u + label(wc + kx, p.wp) != qreg) {
+            score -= 100.0;
+        }
+        s[j] = score;
+        mx = max(mx, score);
+    }
+    var sum = 0.0;
+#for D in 0..HD4
+    var o${D} = vec4<f32>(0.0);
+#endfor
+    for (var j = 0u; j < 49u; j++) {
+        let e = exp(s[j] - mx);
+        sum += e;
+        let ktok = token_at(wr + j / WS, wc + j % WS);
+        if (ktok != NONE) {
+            let vb = ktok * row4 + 2u * c4 + hofs;
+#for D in 0..HD4
+            o${D} += e * qkv[vb + ${D}u];
+#endfor
+        } else {
+#for D in 0..HD4
+            o${D} += e * qkv_bias[2u * c4 + hofs + ${D}u];
+#endfor
+        }
+    }
+    let inv_sum = 1.0 / sum;
+    let obase = qtok * c4 + hofs;
+#for D in 0..HD4
+    out[obase + ${D}u] = o${D} * inv_sum;
+#endfor
+}

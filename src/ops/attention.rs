@@ -1,0 +1,108 @@
+//! Fused (shifted) window attention of Swin blocks: see `shaders/window_attention.wgsl`.
+
+use crate::error::{Error, Result};
+use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::shader::{Defines, KernelKey};
+
+/// Side of an attention window.
+pub const WINDOW: usize = 7;
+
+/// The token grid of one attention call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WindowGrid {
+    /// Rows of real tokens.
+    pub h: usize,
+    /// Columns of real tokens.
+    pub w: usize,
+    /// Cyclic shift (0 or 3 in Swin-T).
+    pub shift: usize,
+}
+
+impl WindowGrid {
+    /// Rows after zero padding to whole windows.
+    pub fn hp(&self) -> usize {
+        self.h.div_ceil(WINDOW) * WINDOW
+    }
+    /// Columns after zero padding to whole windows.
+    pub fn wp(&self) -> usize {
+        self.w.div_ceil(WINDOW) * WINDOW
+    }
+    /// Number of windows.
+    pub fn windows(&self) -> usize {
+        (self.hp() / WINDOW) * (self.wp() / WINDOW)
+    }
+}
+
+fn kernel(head_dim: usize) -> KernelKey {
+    let mut d = Defines::new();
+    d.set("HD", head_dim as u32)
+        .set("HD4", (head_dim / 4) as u32);
+    KernelKey::new("window_attention", d)
+}
+
+/// Every variant, for validation (Swin-T and the tiny configuration use head_dim 32).
+pub fn variants() -> Vec<KernelKey> {
+    vec![kernel(32), kernel(16)]
+}
+
+/// Window attention over `qkv` `[h·w, 3C]` (q pre-scaled by `head_dim^-0.5`), with the relative
+/// position bias table `rpb` `[169, heads]` and the qkv bias `[3C]` (the k and v of padded
+/// tokens). Returns the attention output `[h·w, C]` before the output projection.
+pub fn window_attention(
+    g: &mut Graph,
+    qkv: TensorId,
+    qkv_bias: TensorId,
+    rpb: TensorId,
+    heads: usize,
+    grid_: WindowGrid,
+    label: &str,
+) -> Result<TensorId> {
+    let shape = g.shape(qkv).to_vec();
+    let c3 = *shape.last().unwrap_or(&0);
+    let c = c3 / 3;
+    let WindowGrid { h, w, shift } = grid_;
+    if !c3.is_multiple_of(3) || shape.iter().product::<usize>() != h * w * c3 {
+        return Err(Error::Shape(format!(
+            "{label}: qkv {shape:?} is not [{h}x{w}, 3C]"
+        )));
+    }
+    if heads == 0 || !c.is_multiple_of(heads) || !(c / heads).is_multiple_of(4) {
+        return Err(Error::Shape(format!(
+            "{label}: {c} channels in {heads} heads (head_dim must be a multiple of 4)"
+        )));
+    }
+    if g.shape(rpb) != [(2 * WINDOW - 1).pow(2), heads] || g.shape(qkv_bias) != [c3] {
+        return Err(Error::Shape(format!(
+            "{label}: bias table {:?} or qkv bias {:?} mis-shaped",
+            g.shape(rpb),
+            g.shape(qkv_bias)
+        )));
+    }
+    if shift >= WINDOW {
+        return Err(Error::Shape(format!(
+            "{label}: shift {shift} must be below the window size"
+        )));
+    }
+    let head_dim = c / heads;
+    let out = g.tensor(label, &[h * w, c], Layout::Hwc);
+    let total = grid_.windows() * heads * WINDOW * WINDOW;
+    let d = Dispatch::new(kernel(head_dim), grid(groups(total, 64)))
+        .params_u32(&[
+            h as u32,
+            w as u32,
+            grid_.hp() as u32,
+            grid_.wp() as u32,
+            c as u32,
+            heads as u32,
+            shift as u32,
+            total as u32,
+        ])
+        .read(1, qkv)
+        .read(2, rpb)
+        .read(3, qkv_bias)
+        .write(5, out);
+    // QK^T and AV over every window position, as the MAC tables count them.
+    let flops = 2 * 2 * grid_.windows() * heads * 49 * 49 * head_dim;
+    g.push(label, vec![d], flops as u64);
+    Ok(out)
+}
