@@ -10,6 +10,7 @@ mod dispatch;
 mod plan;
 mod prepared;
 mod tensor;
+pub mod timing;
 
 pub use dispatch::{grid, groups, Binding, Dispatch};
 pub use plan::{MemoryPlan, MemoryReport};

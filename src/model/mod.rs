@@ -4,6 +4,7 @@
 pub mod backbone;
 pub mod config;
 pub mod layers;
+pub mod schema;
 pub mod weights;
 
 pub use config::{DcirConfig, FusionGate, FusionMode};

@@ -58,6 +58,37 @@ impl WeightStore {
         })
     }
 
+    /// An in-memory store of f32 tensors with `metadata` (for tests, benchmarks and exports).
+    pub fn from_tensors(
+        tensors: &BTreeMap<String, (Vec<usize>, Vec<f32>)>,
+        metadata: BTreeMap<String, String>,
+        origin: &Path,
+    ) -> Result<Self> {
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+            .iter()
+            .map(|(name, (shape, data))| {
+                safetensors::tensor::TensorView::new(
+                    Dtype::F32,
+                    shape.clone(),
+                    bytemuck::cast_slice(data),
+                )
+                .map(|v| (name.clone(), v))
+                .map_err(|e| Error::Tensor {
+                    name: name.clone(),
+                    reason: e.to_string(),
+                })
+            })
+            .collect::<Result<_>>()?;
+        let bytes =
+            safetensors::serialize(views, Some(metadata.into_iter().collect())).map_err(|e| {
+                Error::File {
+                    path: origin.into(),
+                    reason: e.to_string(),
+                }
+            })?;
+        Self::from_bytes(bytes, origin)
+    }
+
     /// The file the weights came from.
     pub fn origin(&self) -> &Path {
         &self.origin

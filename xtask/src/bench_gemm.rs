@@ -86,6 +86,11 @@ fn time_sgemm(m: usize, k: usize, n: usize, min: Duration) -> f64 {
     (0..reps).map(|_| once()).sum::<f64>() / reps as f64
 }
 
+/// GFLOP/s of one GEMM shape on `ctx` (the ceiling other benchmarks compare against).
+pub fn gemm_rate(ctx: &GpuContext, m: usize, k: usize, n: usize) -> Result<f64, String> {
+    Ok(2.0 * (m * k * n) as f64 / time_gpu(ctx, m, k, n, Duration::from_millis(500))? / 1e9)
+}
+
 /// Runs the benchmark and prints the table.
 pub fn run(args: &[String]) -> Result<(), String> {
     let profiles: Vec<KernelProfile> = match crate::flag(args, "--profile").unwrap_or("both") {

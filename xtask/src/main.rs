@@ -2,15 +2,25 @@
 //!
 //! - `bench gemm [--profile cpu|gpu|both] [--min-seconds S]`: GEMM GFLOP/s on the Swin-T shapes
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
+//! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
+//!   branch against the GEMM ceiling of the same run.
 
+mod bench_backbone;
 mod bench_gemm;
+
+use dcirnet::model::WeightStore;
+use rand::{Rng, SeedableRng};
+use std::collections::BTreeMap;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
-            other => Err(format!("unknown benchmark {other:?}; available: gemm")),
+            Some("backbone") => bench_backbone::run(&args[2..]),
+            other => Err(format!(
+                "unknown benchmark {other:?}; available: gemm, backbone"
+            )),
         },
         _ => Err(
             "usage: cargo xtask bench gemm [--profile cpu|gpu|both] [--min-seconds S]".to_string(),
@@ -28,4 +38,52 @@ pub fn flag<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
         .position(|a| a == name)
         .and_then(|i| args.get(i + 1))
         .map(String::as_str)
+}
+
+/// Parses `HxW`.
+pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
+    let (h, w) = s
+        .split_once('x')
+        .ok_or_else(|| format!("size '{s}' is not HxW"))?;
+    Ok((
+        h.parse().map_err(|_| format!("bad height in '{s}'"))?,
+        w.parse().map_err(|_| format!("bad width in '{s}'"))?,
+    ))
+}
+
+/// Seeded random weights of the given names and shapes: norms near 1, the rest small, so that
+/// activations stay finite through deep stacks (values do not matter for timing).
+pub fn random_weights(
+    shapes: &BTreeMap<String, Vec<usize>>,
+    seed: u64,
+) -> Result<WeightStore, String> {
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
+    let tensors = shapes
+        .iter()
+        .map(|(name, shape)| {
+            let n: usize = shape.iter().product();
+            let fan_in = if shape.len() > 1 {
+                shape[1..].iter().product::<usize>()
+            } else {
+                1
+            };
+            let norm = name.contains("norm") && name.ends_with(".weight") && shape.len() == 1;
+            let scale = if norm {
+                0.1
+            } else {
+                1.0 / (fan_in as f32).sqrt()
+            };
+            let base = if norm { 1.0 } else { 0.0 };
+            let data = (0..n)
+                .map(|_| base + scale * rng.random_range(-1.0f32..1.0))
+                .collect();
+            (name.clone(), (shape.clone(), data))
+        })
+        .collect();
+    WeightStore::from_tensors(
+        &tensors,
+        BTreeMap::new(),
+        std::path::Path::new("random-weights"),
+    )
+    .map_err(|e| e.to_string())
 }
