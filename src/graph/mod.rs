@@ -113,6 +113,28 @@ impl Graph {
         Ok(self.add(name, shape, layout, TensorKind::Weight(Arc::new(data))))
     }
 
+    /// A constant tensor whose data is shared (weights packed once at load and reused by every
+    /// graph built from them).
+    pub fn weight_shared(
+        &mut self,
+        name: &str,
+        shape: &[usize],
+        layout: Layout,
+        data: Arc<Vec<f32>>,
+    ) -> Result<TensorId> {
+        let n: usize = shape.iter().product();
+        if data.len() != n {
+            return Err(Error::Tensor {
+                name: name.into(),
+                reason: format!(
+                    "has {} values, expected {n} for shape {shape:?}",
+                    data.len()
+                ),
+            });
+        }
+        Ok(self.add(name, shape, layout, TensorKind::Weight(data)))
+    }
+
     /// A new intermediate tensor, to be written by a node.
     pub fn tensor(&mut self, name: &str, shape: &[usize], layout: Layout) -> TensorId {
         self.add(name, shape, layout, TensorKind::Intermediate)

@@ -137,22 +137,33 @@ fn patch_embed(
             "{name}: input has {cin} channels; the weights take {stored_in} (or 1, folded)"
         )));
     }
-    let w = store.get(&format!("{name}.proj.weight"), &[c0, stored_in, p, p])?;
-    let b = store.get(&format!("{name}.proj.bias"), &[c0])?;
     let k = p * p * cin;
-    let mut lin = vec![0.0f32; c0 * k];
-    for o in 0..c0 {
-        for ci in 0..stored_in {
-            for ky in 0..p {
-                for kx in 0..p {
-                    let dst = o * k + (kx * p + ky) * cin + if cin == 1 { 0 } else { ci };
-                    lin[dst] += w[((o * stored_in + ci) * p + ky) * p + kx];
+    let packed = store.packed(&format!("{name}.proj.weight/cin{cin}"), || {
+        let w = store.get(&format!("{name}.proj.weight"), &[c0, stored_in, p, p])?;
+        let mut lin = vec![0.0f32; c0 * k];
+        for o in 0..c0 {
+            for ci in 0..stored_in {
+                for ky in 0..p {
+                    for kx in 0..p {
+                        let dst = o * k + (kx * p + ky) * cin + if cin == 1 { 0 } else { ci };
+                        lin[dst] += w[((o * stored_in + ci) * p + ky) * p + kx];
+                    }
                 }
             }
         }
-    }
-    let weight =
-        crate::ops::gemm::linear_weight(g, &format!("{name}.proj"), &lin, c0, k, Some(&b))?;
+        Ok(crate::ops::gemm::pack_linear(&lin, c0, k))
+    })?;
+    let bias = store.packed(&format!("{name}.proj.bias"), || {
+        store.get(&format!("{name}.proj.bias"), &[c0])
+    })?;
+    let weight = crate::ops::gemm::linear_weight_packed(
+        g,
+        &format!("{name}.proj"),
+        packed,
+        c0,
+        k,
+        Some(bias),
+    )?;
     let patches = space_to_depth(g, image, hw, p, &format!("{name}.patches"))?;
     linear(
         g,
@@ -196,12 +207,10 @@ fn swin_block(
         Epilogue::default(),
         &format!("{name}.attn.qkv"),
     )?;
-    let table = store.get(
-        &format!("{name}.attn.relative_position_bias_table"),
-        &[169, heads],
-    )?;
-    let table = g.weight(
-        &format!("{name}.attn.relative_position_bias_table"),
+    let table_name = format!("{name}.attn.relative_position_bias_table");
+    let table = store.packed(&table_name, || store.get(&table_name, &[169, heads]))?;
+    let table = g.weight_shared(
+        &table_name,
         &[169, heads],
         crate::graph::Layout::RowMajor,
         table,

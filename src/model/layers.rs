@@ -2,9 +2,9 @@
 
 use super::WeightStore;
 use crate::error::Result;
-use crate::graph::Graph;
+use crate::graph::{Graph, Layout};
 use crate::ops::gemm::{self, LinearWeight};
-use crate::ops::layernorm::{self, NormWeight};
+use crate::ops::layernorm::NormWeight;
 
 /// `nn.Linear(k, n)` at `name` (`name.weight` `[n, k]`, `name.bias` `[n]` when `bias`).
 /// `scale` multiplies the first `rows` outputs (weights and bias) — Swin's q scaling.
@@ -34,7 +34,13 @@ pub fn linear(
 
 /// `nn.LayerNorm(c)` at `name`.
 pub fn layer_norm(g: &mut Graph, store: &WeightStore, name: &str, c: usize) -> Result<NormWeight> {
-    let gamma = store.get(&format!("{name}.weight"), &[c])?;
-    let beta = store.get(&format!("{name}.bias"), &[c])?;
-    layernorm::norm_weight(g, name, &gamma, &beta)
+    let gamma = store.packed(&format!("{name}.weight"), || {
+        store.get(&format!("{name}.weight"), &[c])
+    })?;
+    let beta = store.packed(&format!("{name}.bias"), || {
+        store.get(&format!("{name}.bias"), &[c])
+    })?;
+    let gamma = g.weight_shared(&format!("{name}.weight"), &[c], Layout::RowMajor, gamma)?;
+    let beta = g.weight_shared(&format!("{name}.bias"), &[c], Layout::RowMajor, beta)?;
+    Ok(NormWeight { gamma, beta, c })
 }

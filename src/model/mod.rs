@@ -3,6 +3,7 @@
 
 pub mod backbone;
 pub mod config;
+pub mod input;
 pub mod layers;
 pub mod schema;
 pub mod weights;

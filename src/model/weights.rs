@@ -6,9 +6,14 @@
 use super::config::{DcirConfig, CONFIG_KEY, FORMAT};
 use crate::error::{Error, Result};
 use safetensors::{Dtype, SafeTensors};
+use std::collections::HashMap;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
+
+/// A weight prepared for the GPU (folded, re-laid out), kept so that graphs built later for other
+/// input sizes reuse it instead of preparing it again.
+pub type Packed = Arc<Vec<f32>>;
 
 /// The tensors of a weights file, decoded to f32 on demand.
 pub struct WeightStore {
@@ -17,6 +22,7 @@ pub struct WeightStore {
     shapes: BTreeMap<String, (Vec<usize>, Dtype)>,
     metadata: BTreeMap<String, String>,
     used: Mutex<BTreeSet<String>>,
+    packed: Mutex<HashMap<String, Packed>>,
 }
 
 impl WeightStore {
@@ -55,6 +61,7 @@ impl WeightStore {
             shapes,
             metadata,
             used: Mutex::new(BTreeSet::new()),
+            packed: Mutex::new(HashMap::new()),
         })
     }
 
@@ -87,6 +94,24 @@ impl WeightStore {
                 }
             })?;
         Self::from_bytes(bytes, origin)
+    }
+
+    /// The packed form of a weight under `key`, made by `make` on first use and kept.
+    pub fn packed(&self, key: &str, make: impl FnOnce() -> Result<Vec<f32>>) -> Result<Packed> {
+        if let Some(p) = self
+            .packed
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(key)
+        {
+            return Ok(p.clone());
+        }
+        let p: Packed = Arc::new(make()?);
+        self.packed
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(key.to_string(), p.clone());
+        Ok(p)
     }
 
     /// The file the weights came from.

@@ -44,6 +44,19 @@ pub fn linear_weight(
             reason: format!("has {} values, expected {n}x{k}", weight.len()),
         });
     }
+    let packed = std::sync::Arc::new(pack_linear(weight, n, k));
+    linear_weight_packed(
+        g,
+        name,
+        packed,
+        n,
+        k,
+        bias.map(|b| std::sync::Arc::new(b.to_vec())),
+    )
+}
+
+/// PyTorch's `[N, K]` Linear weight as the GEMM kernels read it: `[K, ldb]`, zero-padded columns.
+pub fn pack_linear(weight: &[f32], n: usize, k: usize) -> Vec<f32> {
     let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
     let mut packed = vec![0.0f32; k * ldb];
     for o in 0..n {
@@ -51,9 +64,22 @@ pub fn linear_weight(
             packed[i * ldb + o] = weight[o * k + i];
         }
     }
-    let w = g.weight(&format!("{name}.weight"), &[k, ldb], Layout::Packed, packed)?;
+    packed
+}
+
+/// A Linear layer from weights already packed by [`pack_linear`] (shared, not copied).
+pub fn linear_weight_packed(
+    g: &mut Graph,
+    name: &str,
+    packed: std::sync::Arc<Vec<f32>>,
+    n: usize,
+    k: usize,
+    bias: Option<std::sync::Arc<Vec<f32>>>,
+) -> Result<LinearWeight> {
+    let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
+    let w = g.weight_shared(&format!("{name}.weight"), &[k, ldb], Layout::Packed, packed)?;
     let bias = match bias {
-        Some(b) => Some(g.weight(&format!("{name}.bias"), &[n], Layout::RowMajor, b.to_vec())?),
+        Some(b) => Some(g.weight_shared(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?),
         None => None,
     };
     Ok(LinearWeight { w, bias, k, n })

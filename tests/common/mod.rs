@@ -82,13 +82,6 @@ pub mod golden {
     /// A `[1, C, h, w]` tensor of the golden, as channels-last `[h·w, C]`.
     pub fn hwc(store: &WeightStore, name: &str) -> (Vec<f32>, usize) {
         let (shape, data) = store.get_any(name).expect("golden tensor");
-        let (c, hw) = (shape[1], shape[2] * shape[3]);
-        let mut out = vec![0.0; data.len()];
-        for ch in 0..c {
-            for p in 0..hw {
-                out[p * c + ch] = data[ch * hw + p];
-            }
-        }
-        (out, c)
+        (dcirnet::io::layout::chw_to_hwc(&data, shape[1]), shape[1])
     }
 }

@@ -4,9 +4,12 @@
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
 //! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
 //!   branch against the GEMM ceiling of the same run.
+//! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
+//!   reference in the same run (needs the torch environment: `bash xtask/setup-torch.sh`).
 
 mod bench_backbone;
 mod bench_gemm;
+mod parity;
 
 use dcirnet::model::WeightStore;
 use rand::{Rng, SeedableRng};
@@ -15,6 +18,7 @@ use std::collections::BTreeMap;
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
+        Some("parity") => parity::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),

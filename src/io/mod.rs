@@ -1,0 +1,3 @@
+//! Input and output: tensor layouts (and, later, images, depth maps and point clouds).
+
+pub mod layout;

@@ -1,0 +1,134 @@
+//! `cargo xtask parity`: the engine against the PyTorch reference in the same run, for any
+//! configuration (the paper's by default) at the protocol sizes. Needs the torch environment
+//! (`bash xtask/setup-torch.sh`, or `DCIRNET_PYTHON` naming a Python with torch).
+
+use dcirnet::graph::{Graph, PreparedGraph};
+use dcirnet::io::layout::chw_to_hwc;
+use dcirnet::model::{backbone, WeightStore};
+use dcirnet::GpuContext;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn python() -> PathBuf {
+    std::env::var_os("DCIRNET_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(".venv-ref/bin/python"))
+}
+
+/// `parity [--config paper] [--sizes 224x224,240x320,126x224] [--out target/parity]`
+pub fn run(args: &[String]) -> Result<(), String> {
+    let config = crate::flag(args, "--config").unwrap_or("paper");
+    let sizes = crate::flag(args, "--sizes").unwrap_or("224x224,240x320,126x224");
+    let out = PathBuf::from(crate::flag(args, "--out").unwrap_or("target/parity"));
+    let py = python();
+    let status = Command::new(&py)
+        .args([
+            "xtask/reference/parity.py",
+            "--config",
+            config,
+            "--sizes",
+            sizes,
+            "--out",
+        ])
+        .arg(&out)
+        .env("PYTHONUNBUFFERED", "1")
+        .status()
+        .map_err(|e| {
+            format!(
+                "could not run {} ({e}); install the reference with `bash xtask/setup-torch.sh`",
+                py.display()
+            )
+        })?;
+    if !status.success() {
+        return Err(format!("the reference script failed ({status})"));
+    }
+    let weights = WeightStore::open(&out.join(format!("{config}_weights.safetensors")))
+        .map_err(|e| e.to_string())?;
+    let cfg = weights.config().map_err(|e| e.to_string())?;
+    let ctx = GpuContext::new().map_err(|e| e.to_string())?;
+    println!(
+        "engine: {} / kernel profile {}",
+        ctx.adapter_summary(),
+        ctx.profile()
+    );
+    println!(
+        "{:>9} {:>10} {:>16} {:>16}",
+        "size", "tensor", "engine rel err", "torch f32 err"
+    );
+    for size in sizes.split(',') {
+        let (h, w) = crate::parse_size(size)?;
+        compare_backbone(
+            &ctx,
+            &weights,
+            &cfg,
+            &out.join(format!("{config}_{h}x{w}.safetensors")),
+            (h, w),
+        )?;
+    }
+    Ok(())
+}
+
+/// Runs both branches and prints max |engine − ref| / max |ref| per stage output.
+fn compare_backbone(
+    ctx: &GpuContext,
+    weights: &WeightStore,
+    cfg: &dcirnet::model::DcirConfig,
+    golden: &Path,
+    (h, w): (usize, usize),
+) -> Result<(), String> {
+    let gold = WeightStore::open(golden).map_err(|e| e.to_string())?;
+    let get = |name: &str| -> Result<Vec<f32>, String> {
+        let (shape, data) = gold.get_any(name).map_err(|e| e.to_string())?;
+        Ok(chw_to_hwc(&data, shape[1]))
+    };
+    let mut g = Graph::new(ctx.profile());
+    let rgb = g.input("rgb", &[h * w, 3]);
+    let dep = g.input("depth_raw", &[h * w, 1]);
+    let fr = backbone::swin_branch(&mut g, weights, cfg, "backbone_rgb_branch", rgb, (h, w))
+        .map_err(|e| e.to_string())?;
+    let fd = backbone::swin_branch(&mut g, weights, cfg, "backbone_xyz_branch", dep, (h, w))
+        .map_err(|e| e.to_string())?;
+    let mut names = Vec::new();
+    let mut outs = Vec::new();
+    for (i, f) in fr.iter().enumerate() {
+        names.push(format!("F_rgb_{i}"));
+        outs.push(f.tensor);
+    }
+    for (i, f) in fd.iter().enumerate() {
+        names.push(format!("F_dep_{i}"));
+        outs.push(f.tensor);
+    }
+    outs.iter().for_each(|&t| g.mark_output(t));
+    let p = PreparedGraph::new(ctx, &g, "parity").map_err(|e| e.to_string())?;
+    let got = p
+        .run(
+            ctx,
+            &[(rgb, &get("rgb")?), (dep, &get("depth_raw")?)],
+            &outs,
+        )
+        .map_err(|e| e.to_string())?;
+    let meta_err = |n: &str| gold_meta(golden, n);
+    for (name, data) in names.iter().zip(&got) {
+        let err = dcirnet::cpu::max_rel_error(data, &get(name)?);
+        println!(
+            "{:>9} {:>10} {:>16.2e} {:>16}",
+            format!("{h}x{w}"),
+            name,
+            err,
+            meta_err(name)
+        );
+    }
+    Ok(())
+}
+
+fn gold_meta(path: &Path, name: &str) -> String {
+    let bytes = std::fs::read(path).unwrap_or_default();
+    safetensors::SafeTensors::read_metadata(&bytes)
+        .ok()
+        .and_then(|(_, m)| {
+            m.metadata()
+                .as_ref()
+                .and_then(|m| m.get(&format!("f32_rel_err.{name}")).cloned())
+        })
+        .unwrap_or_else(|| "-".into())
+}
