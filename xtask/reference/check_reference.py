@@ -312,6 +312,48 @@ def check_swin_semantics():
         check(e == 0.0, f"normed=True == norm_i(normed=False) (max|d| {e:.1e})")
 
 
+def check_resize_and_pool_formulas():
+    section("§1 bilinear resize and adaptive-avg-pool formulas vs PyTorch")
+    import math
+
+    def bilinear_1d(n_in, n_out):
+        Wm = torch.zeros(n_out, n_in, dtype=torch.float64)
+        for d in range(n_out):
+            src = max((d + 0.5) * n_in / n_out - 0.5, 0.0)
+            i0 = int(math.floor(src))
+            i0 = min(i0, n_in - 1)
+            i1 = min(i0 + 1, n_in - 1)
+            lam = src - i0
+            Wm[d, i0] += 1 - lam
+            Wm[d, i1] += lam
+        return Wm
+
+    worst = 0.0
+    for (hi, wi), (ho, wo) in (((32, 56), (126, 224)), ((7, 7), (14, 14)), ((1, 1), (4, 7)), ((2, 2), (4, 7)),
+                               ((6, 6), (4, 7)), ((60, 80), (240, 320)), ((15, 20), (30, 40)), ((8, 10), (15, 20))):
+        x = torch.randn(1, 2, hi, wi, dtype=torch.float64)
+        y = F.interpolate(x, size=(ho, wo), mode="bilinear", align_corners=False)
+        z = torch.einsum("oh,bchw,pw->bcop", bilinear_1d(hi, ho), x, bilinear_1d(wi, wo))
+        worst = max(worst, maxabs(y, z))
+    check(worst < 1e-12, f"bilinear (align_corners=False) == src=max((d+.5)in/out-.5,0) formula (max|d| {worst:.1e})")
+
+    def pool_1d(n_in, s):
+        Wm = torch.zeros(s, n_in, dtype=torch.float64)
+        for o in range(s):
+            a, b = (o * n_in) // s, -((-(o + 1) * n_in) // s)
+            Wm[o, a:b] = 1.0 / (b - a)
+        return Wm
+
+    worst = 0.0
+    for h, w in ((7, 7), (8, 10), (4, 7), (1, 1), (3, 5)):
+        for s in (1, 2, 3, 6):
+            x = torch.randn(1, 2, h, w, dtype=torch.float64)
+            y = F.adaptive_avg_pool2d(x, s)
+            z = torch.einsum("oh,bchw,pw->bcop", pool_1d(h, s), x, pool_1d(w, s))
+            worst = max(worst, maxabs(y, z))
+    check(worst < 1e-12, f"adaptive avg pool == bins [floor(o*In/S), ceil((o+1)*In/S)) (max|d| {worst:.1e})")
+
+
 def check_refine_and_fusion():
     section("refinement and fusion sanity (§5, §7)")
     torch.manual_seed(6)
@@ -523,7 +565,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the timm / torchvision comparisons")
     args = ap.parse_args()
-    steps = [check_param_counts, check_config_and_names, check_swin_semantics, check_refine_and_fusion,
+    steps = [check_param_counts, check_config_and_names, check_swin_semantics, check_resize_and_pool_formulas, check_refine_and_fusion,
              check_folding, check_loss, check_export, check_goldens]
     if not args.quick:
         steps += [check_timm, check_torchvision]

@@ -196,8 +196,10 @@ def load_backbone_weights(model: DcirNet, state_dict: Mapping[str, torch.Tensor]
                 loaded.append(pre + k)
                 used.add(k)
         branch.load_state_dict(dst)
+    done = set(loaded)
+    # relative_position_index is a fixed buffer (§4.4), equal whether loaded or not: not reported
     missing = [pre + k for pre in targets for k in getattr(model, pre.rstrip(".")).state_dict()
-               if pre + k not in set(loaded)]
+               if pre + k not in done and not k.endswith("relative_position_index")]
     report = {"source": src_kind, "loaded": loaded, "skipped": skipped, "missing": missing}
     if verbose:
         print(f"load_backbone_weights: source={src_kind} loaded={len(loaded)} "
