@@ -128,28 +128,49 @@ def conv_bn_pairs(model: DcirNet):
     return pairs
 
 
+class _StopForward(Exception):
+    pass
+
+
+def _forward_after_backbones(model: DcirNet, Fr, Fd, rgb, dep):
+    """DcirNet.forward from the stage outputs on (the backbones hold no calibrated layer)."""
+    H, W = rgb.shape[2:]
+    P = [f(Fr[i], Fd[i]) for i, f in enumerate(model.fusions())]
+    F_dec, D0 = model.decode_head_depth_restoration(P, (H, W))
+    return model.refine(F_dec, rgb, D0, dep)
+
+
 def calibrate(model: DcirNet, rgb: torch.Tensor, dep: torch.Tensor) -> None:
     """LSUV-style, one layer at a time in execution order: rescale each conv that feeds a BN (and each
     output head) so that its output std on one calibration input is the target (1 before a BN).
     BN running stats stay random (var in [0.5, 2], mean N(0, 0.2²)), so BN is far from the identity
-    while activations stay O(1)."""
+    while activations stay O(1).  Each step runs the net only up to the layer being calibrated."""
     pairs = conv_bn_pairs(model)
     stats, order = {}, []
+    stop_at = [None]
 
     def hook(name):
         def f(m, i, o):
             stats[name] = float(o.std())
             if name not in order:
                 order.append(name)
+            if stop_at[0] == name:
+                raise _StopForward
         return f
 
     hooks = [conv.register_forward_hook(hook(name)) for name, conv, _ in pairs]
     by_name = {name: (conv, target) for name, conv, target in pairs}
     model.eval()
     with torch.no_grad():
-        model(rgb, dep)
+        Fr = model.backbone_rgb_branch(rgb)
+        Fd = model.backbone_xyz_branch(dep.repeat(1, 3, 1, 1))
+        _forward_after_backbones(model, Fr, Fd, rgb, dep)
         for name in list(order):
-            model(rgb, dep)
+            stop_at[0] = name
+            try:
+                _forward_after_backbones(model, Fr, Fd, rgb, dep)
+            except _StopForward:
+                pass
             conv, target = by_name[name]
             s = target / stats[name]
             conv.weight.mul_(s)
