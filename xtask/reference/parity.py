@@ -28,6 +28,19 @@ torch.set_num_threads(2)
 BACKBONE = [f"F_rgb_{i}" for i in range(4)] + [f"F_dep_{i}" for i in range(4)]
 
 
+def _reusable(path: str, cfg: DcirConfig, want: dict) -> bool:
+    if not os.path.exists(path):
+        return False
+    try:
+        from safetensors import safe_open
+        with safe_open(path, framework="pt") as f:
+            meta = f.metadata() or {}
+    except Exception:
+        return False
+    return (meta.get("format") == "dcirnet/1" and meta.get(CONFIG_KEY) == cfg.to_json()
+            and all(meta.get(k) == v for k, v in want.items()))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="paper", help="paper|tiny|micro or a dcirnet.config JSON file")
@@ -36,6 +49,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=mg.SEED)
     ap.add_argument("--dtype", choices=["f32", "f16"], default="f16", help="storage of the float weights")
     ap.add_argument("--outputs", choices=["all", "backbone"], default="all")
+    ap.add_argument("--force", action="store_true", help="regenerate the weights even if reusable")
     ap.add_argument("--calib-size", default="112x144",
                     help="input size of the LSUV calibration (112x144 = make_goldens.py)")
     args = ap.parse_args()
@@ -48,18 +62,22 @@ def main() -> int:
         name = os.path.splitext(os.path.basename(args.config))[0]
     os.makedirs(args.out, exist_ok=True)
     t0 = time.time()
-    model = mg.golden_weights(cfg, args.seed).double()
-    ch, cw = (int(v) for v in args.calib_size.split("x"))
-    crgb, cdep = mg.make_inputs(ch, cw, args.seed)
-    mg.calibrate(model, crgb.double(), cdep.double())
     wpath = os.path.join(args.out, f"{name}_weights.safetensors")
-    save_dcirnet_safetensors(model.float(), cfg, wpath, dtype=args.dtype,
-                             extra_metadata={"dcirnet.golden_seed": str(args.seed)})
-    del model
+    wmeta = {"dcirnet.golden_seed": str(args.seed), "dcirnet.calib_size": args.calib_size,
+             "dcirnet.storage": args.dtype}
+    if _reusable(wpath, cfg, wmeta) and not args.force:
+        print(f"reference: reusing {wpath} (same config, seed, calibration, dtype; --force regenerates)")
+    else:
+        model = mg.golden_weights(cfg, args.seed).double()
+        ch, cw = (int(v) for v in args.calib_size.split("x"))
+        crgb, cdep = mg.make_inputs(ch, cw, args.seed)
+        mg.calibrate(model, crgb.double(), cdep.double())
+        save_dcirnet_safetensors(model.float(), cfg, wpath, dtype=args.dtype, extra_metadata=wmeta)
+        del model
+        print(f"reference: wrote {wpath} ({os.path.getsize(wpath) / 1e6:.1f} MB) in {time.time() - t0:.0f} s")
     wsha = mg.sha256(wpath)
     m64, _, _ = load_dcirnet_safetensors(wpath, torch.float64)
     m32, _, _ = load_dcirnet_safetensors(wpath, torch.float32)
-    print(f"reference: wrote {wpath} ({os.path.getsize(wpath) / 1e6:.1f} MB) in {time.time() - t0:.0f} s")
 
     for si, size in enumerate(s for s in args.sizes.split(",") if s):
         H, W = (int(v) for v in size.split("x"))
