@@ -221,6 +221,13 @@ def make_inputs(H: int, W: int, seed: int):
     return rgb.float(), depth.view(1, 1, H, W).float()
 
 
+def input_seed(H: int, W: int, seed: int = SEED) -> int:
+    """Seed of the golden input at HxW (the committed sizes keep their original seeds)."""
+    if (H, W) in SIZES:
+        return seed + 1 + SIZES.index((H, W))
+    return seed + 1000 + 10007 * H + W
+
+
 # ----------------------------------------------------------------------------------------- helpers
 def sha256(path: str) -> str:
     h = hashlib.sha256()
@@ -275,7 +282,7 @@ def main() -> int:
 
     rows = []
     for si, (H, W) in enumerate(SIZES):
-        rgb, dep = make_inputs(H, W, SEED + 1 + si)
+        rgb, dep = make_inputs(H, W, input_seed(H, W))
         with torch.no_grad():
             _, _, a64 = m64(rgb.double(), dep.double(), return_aux=True)
             _, _, a32 = m32(rgb, dep, return_aux=True)

@@ -81,7 +81,7 @@ def main() -> int:
 
     for si, size in enumerate(s for s in args.sizes.split(",") if s):
         H, W = (int(v) for v in size.split("x"))
-        rgb, dep = mg.make_inputs(H, W, args.seed + 1 + si)
+        rgb, dep = mg.make_inputs(H, W, mg.input_seed(H, W, args.seed))
         t1 = time.time()
         with torch.no_grad():
             if args.outputs == "backbone":
