@@ -5,7 +5,7 @@
 //! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
 //!   branch against the GEMM ceiling of the same run.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
-//!   reference in the same run (needs the torch environment: `bash xtask/setup-torch.sh`).
+//!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 
 mod bench_backbone;
 mod bench_gemm;

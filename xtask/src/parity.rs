@@ -1,6 +1,6 @@
 //! `cargo xtask parity`: the engine against the PyTorch reference in the same run, for any
 //! configuration (the paper's by default) at the protocol sizes. Needs the torch environment
-//! (`bash xtask/setup-torch.sh`, or `DCIRNET_PYTHON` naming a Python with torch).
+//! (`bash xtask/reference/setup-torch.sh`, or `DCIRNET_PYTHON` naming a Python with torch).
 
 use dcirnet::graph::{Graph, PreparedGraph};
 use dcirnet::io::layout::chw_to_hwc;
@@ -35,7 +35,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .status()
         .map_err(|e| {
             format!(
-                "could not run {} ({e}); install the reference with `bash xtask/setup-torch.sh`",
+                "could not run {} ({e}); install the reference with `bash xtask/reference/setup-torch.sh`",
                 py.display()
             )
         })?;
