@@ -294,3 +294,46 @@ fn space_to_depth_matches_reference() {
         );
     }
 }
+
+#[test]
+fn prepare_input_matches_reference() {
+    use dcirnet::model::input::DepthRange;
+    let mut r = rng(700);
+    for (src, dst, range) in [
+        ((720, 1280), (240, 320), DepthRange::TRANSCG),
+        ((360, 640), (224, 224), DepthRange::ANY),
+        ((224, 224), (126, 224), DepthRange::ANY),
+        ((5, 3), (7, 11), DepthRange::ANY),
+    ] {
+        let n = src.0 * src.1;
+        let rgb255: Vec<f32> = (0..n * 3).map(|_| size(&mut r, 0, 255) as f32).collect();
+        // Depths in [-0.5, 2] with NaN and infinities sprinkled in.
+        let mut depth: Vec<f32> = values(&mut r, n, 1.25).iter().map(|v| v + 0.75).collect();
+        for (i, d) in depth.iter_mut().enumerate() {
+            match i % 97 {
+                0 => *d = f32::NAN,
+                1 => *d = f32::INFINITY,
+                2 => *d = f32::NEG_INFINITY,
+                _ => {}
+            }
+        }
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let trgb = g.input("rgb255", &[n, 3]);
+        let tdep = g.input("depth", &[n]);
+        let p = dcirnet::ops::prepare_input::prepare_input(&mut g, trgb, tdep, src, dst, range)
+            .unwrap();
+        g.mark_output(p.rgb);
+        g.mark_output(p.depth);
+        let c = ctx(KernelProfile::Cpu);
+        let prepared = PreparedGraph::new(c, &g, "input").unwrap();
+        prepared.poison(c.queue(), f32::NAN);
+        let got = prepared
+            .run(c, &[(trgb, &rgb255), (tdep, &depth)], &[p.rgb, p.depth])
+            .unwrap();
+        let (want_rgb, want_dep) =
+            cpu::prepare_input::prepare_input(&rgb255, &depth, src, dst, range);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got[0]), bits(&want_rgb), "rgb {src:?} -> {dst:?}");
+        assert_eq!(bits(&got[1]), bits(&want_dep), "depth {src:?} -> {dst:?}");
+    }
+}

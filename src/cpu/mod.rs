@@ -4,6 +4,7 @@
 pub mod attention;
 pub mod gemm;
 pub mod layernorm;
+pub mod prepare_input;
 pub mod space_to_depth;
 
 /// Exact GELU, `0.5·x·(1 + erf(x/√2))`, in f64.

@@ -6,6 +6,7 @@ pub mod attention;
 pub mod elementwise;
 pub mod gemm;
 pub mod layernorm;
+pub mod prepare_input;
 pub mod space_to_depth;
 
 use crate::context::KernelProfile;
@@ -22,5 +23,6 @@ pub fn all_variants() -> Vec<KernelKey> {
     v.extend(elementwise::variants());
     v.extend(attention::variants());
     v.extend(space_to_depth::variants());
+    v.extend(prepare_input::variants());
     v
 }

@@ -13,6 +13,7 @@ const SHADERS: &[(&str, &str)] = table![
     "gemm_cpu",
     "gemm_gpu",
     "layernorm",
+    "prepare_input",
     "space_to_depth",
     "window_attention",
 ];
