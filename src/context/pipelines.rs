@@ -15,6 +15,10 @@ pub enum BindingKind {
     Read,
     /// A tensor the kernel writes (`var<storage, read_write>`).
     Write,
+    /// A 2-D float texture the kernel loads from (`texture_2d<f32>`, not filtered).
+    Texture,
+    /// An R32Float storage texture the kernel writes (`texture_storage_2d<r32float, write>`).
+    StorageTextureR32,
 }
 
 /// The bindings of a kernel: `(@binding number in group 0, use)`, in binding order. Numbers may
@@ -103,6 +107,16 @@ fn build(
                     },
                     has_dynamic_offset: false,
                     min_binding_size: None,
+                },
+                BindingKind::Texture => wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                BindingKind::StorageTextureR32 => wgpu::BindingType::StorageTexture {
+                    access: wgpu::StorageTextureAccess::WriteOnly,
+                    format: wgpu::TextureFormat::R32Float,
+                    view_dimension: wgpu::TextureViewDimension::D2,
                 },
             },
             count: None,

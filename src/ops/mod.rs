@@ -8,6 +8,7 @@ pub mod gemm;
 pub mod layernorm;
 pub mod prepare_input;
 pub mod space_to_depth;
+pub mod texture_io;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelKey;
@@ -24,5 +25,6 @@ pub fn all_variants() -> Vec<KernelKey> {
     v.extend(attention::variants());
     v.extend(space_to_depth::variants());
     v.extend(prepare_input::variants());
+    v.extend(texture_io::variants());
     v
 }

@@ -15,6 +15,7 @@ const SHADERS: &[(&str, &str)] = table![
     "layernorm",
     "prepare_input",
     "space_to_depth",
+    "texture_io",
     "window_attention",
 ];
 
