@@ -199,3 +199,141 @@ fn add_matches_reference() {
         assert_close(&got, &cpu::add(&a, &b), 0.0, &format!("add n={n}"));
     }
 }
+
+fn check_attention(
+    profile: KernelProfile,
+    h: usize,
+    w: usize,
+    heads: usize,
+    shift: usize,
+    salt: u64,
+) {
+    let mut r = rng(salt);
+    let c = heads * 32;
+    let qkv = values(&mut r, h * w * 3 * c, 1.0);
+    let bias = values(&mut r, 3 * c, 1.0);
+    let table = values(&mut r, 169 * heads, 2.0);
+    let mut g = Graph::new(profile);
+    let tq = g.input("qkv", &[h * w, 3 * c]);
+    let tb = g
+        .weight(
+            "qkv.bias",
+            &[3 * c],
+            dcirnet::graph::Layout::RowMajor,
+            bias.clone(),
+        )
+        .unwrap();
+    let tt = g
+        .weight(
+            "rpb",
+            &[169, heads],
+            dcirnet::graph::Layout::RowMajor,
+            table.clone(),
+        )
+        .unwrap();
+    let grid = dcirnet::ops::attention::WindowGrid { h, w, shift };
+    let out =
+        dcirnet::ops::attention::window_attention(&mut g, tq, tb, tt, heads, grid, "attn").unwrap();
+    g.mark_output(out);
+    let got = run(profile, &g, &[(tq, &qkv)], out);
+    let want = cpu::attention::window_attention(&qkv, &bias, &table, heads, h, w, shift);
+    assert_close(
+        &got,
+        &want,
+        TOL,
+        &format!("{profile} attention {h}x{w} heads={heads} shift={shift}"),
+    );
+}
+
+#[test]
+fn window_attention_matches_reference() {
+    let mut r = rng(500);
+    // Grids that pad (Hp > h), exact multiples of 7, a single window, and one smaller than a window.
+    let grids = [
+        (size(&mut r, 8, 20), size(&mut r, 8, 27)),
+        (14, 14),
+        (7, 7),
+        (4, 7),
+        (1, 1),
+        (15, 20),
+    ];
+    for (i, &(h, w)) in grids.iter().enumerate() {
+        for shift in [0, 3] {
+            let heads = 1 + (i % 3);
+            check_attention(KernelProfile::Cpu, h, w, heads, shift, 510 + i as u64);
+        }
+    }
+}
+
+#[test]
+fn space_to_depth_matches_reference() {
+    let mut r = rng(600);
+    for (h, w, c, b) in [
+        (
+            size(&mut r, 1, 30),
+            size(&mut r, 1, 30),
+            size(&mut r, 1, 9),
+            2,
+        ),
+        (15, 20, 8, 2),
+        (126, 224, 3, 4),
+        (7, 5, 1, 4),
+    ] {
+        let x = values(&mut r, h * w * c, 1.0);
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let tx = g.input("x", &[h * w, c]);
+        let out =
+            dcirnet::ops::space_to_depth::space_to_depth(&mut g, tx, (h, w), b, "s2d").unwrap();
+        g.mark_output(out);
+        let got = run(KernelProfile::Cpu, &g, &[(tx, &x)], out);
+        assert_close(
+            &got,
+            &cpu::space_to_depth::space_to_depth(&x, h, w, c, b),
+            0.0,
+            &format!("space_to_depth {h}x{w}x{c} b={b}"),
+        );
+    }
+}
+
+#[test]
+fn prepare_input_matches_reference() {
+    use dcirnet::model::input::DepthRange;
+    let mut r = rng(700);
+    for (src, dst, range) in [
+        ((720, 1280), (240, 320), DepthRange::TRANSCG),
+        ((360, 640), (224, 224), DepthRange::ANY),
+        ((224, 224), (126, 224), DepthRange::ANY),
+        ((5, 3), (7, 11), DepthRange::ANY),
+    ] {
+        let n = src.0 * src.1;
+        let rgb255: Vec<f32> = (0..n * 3).map(|_| size(&mut r, 0, 255) as f32).collect();
+        // Depths in [-0.5, 2] with NaN and infinities sprinkled in.
+        let mut depth: Vec<f32> = values(&mut r, n, 1.25).iter().map(|v| v + 0.75).collect();
+        for (i, d) in depth.iter_mut().enumerate() {
+            match i % 97 {
+                0 => *d = f32::NAN,
+                1 => *d = f32::INFINITY,
+                2 => *d = f32::NEG_INFINITY,
+                _ => {}
+            }
+        }
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let trgb = g.input("rgb255", &[n, 3]);
+        let tdep = g.input("depth", &[n]);
+        let p = dcirnet::ops::prepare_input::prepare_input(&mut g, trgb, tdep, src, dst, range)
+            .unwrap();
+        g.mark_output(p.rgb);
+        g.mark_output(p.depth);
+        let c = ctx(KernelProfile::Cpu);
+        let prepared = PreparedGraph::new(c, &g, "input").unwrap();
+        prepared.poison(c.queue(), f32::NAN);
+        let got = prepared
+            .run(c, &[(trgb, &rgb255), (tdep, &depth)], &[p.rgb, p.depth])
+            .unwrap();
+        let (want_rgb, want_dep) =
+            cpu::prepare_input::prepare_input(&rgb255, &depth, src, dst, range);
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got[0]), bits(&want_rgb), "rgb {src:?} -> {dst:?}");
+        assert_eq!(bits(&got[1]), bits(&want_dep), "depth {src:?} -> {dst:?}");
+    }
+}

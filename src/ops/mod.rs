@@ -2,6 +2,7 @@
 //! `shaders/`). Each op function adds a node to a [`Graph`](crate::graph::Graph) and returns the
 //! tensor it writes; each family lists its shader variants for validation.
 
+pub mod attention;
 pub mod conv;
 pub mod cspn;
 pub mod depthwise;
@@ -10,7 +11,10 @@ pub mod fusion_gate;
 pub mod gemm;
 pub mod layernorm;
 pub mod pixel;
+pub mod prepare_input;
 pub mod resize;
+pub mod space_to_depth;
+pub mod texture_io;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelKey;
@@ -24,6 +28,10 @@ pub fn all_variants() -> Vec<KernelKey> {
         v.extend(layernorm::variants(profile));
     }
     v.extend(elementwise::variants());
+    v.extend(attention::variants());
+    v.extend(space_to_depth::variants());
+    v.extend(prepare_input::variants());
+    v.extend(texture_io::variants());
     v.extend(resize::variants());
     v.extend(depthwise::variants());
     v.extend(fusion_gate::variants());

@@ -7,23 +7,29 @@ macro_rules! table {
 }
 
 /// Kernels: one file per kernel family and profile.
+#[rustfmt::skip]
 const SHADERS: &[(&str, &str)] = table![
+    "affinity",
+    "depthwise",
+    "elementwise",
+    "fusion_gate",
     "gemm_cpu",
     "gemm_gpu",
     "layernorm",
-    "elementwise",
-    "resize",
-    "depthwise",
-    "fusion_gate",
     "pixel",
-    "affinity",
+    "prepare_input",
     "propagate",
+    "resize",
+    "space_to_depth",
+    "texture_io",
+    "window_attention",
 ];
 
 /// Snippets shared between kernels (`#import name`).
+#[rustfmt::skip]
 const SNIPPETS: &[(&str, &str)] = table![
-    "shared/gelu",
     "shared/epilogue",
+    "shared/gelu",
     "shared/grid",
     "shared/im2col",
 ];

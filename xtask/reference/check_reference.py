@@ -312,6 +312,48 @@ def check_swin_semantics():
         check(e == 0.0, f"normed=True == norm_i(normed=False) (max|d| {e:.1e})")
 
 
+def check_resize_and_pool_formulas():
+    section("§1 bilinear resize and adaptive-avg-pool formulas vs PyTorch")
+    import math
+
+    def bilinear_1d(n_in, n_out):
+        Wm = torch.zeros(n_out, n_in, dtype=torch.float64)
+        for d in range(n_out):
+            src = max((d + 0.5) * n_in / n_out - 0.5, 0.0)
+            i0 = int(math.floor(src))
+            i0 = min(i0, n_in - 1)
+            i1 = min(i0 + 1, n_in - 1)
+            lam = src - i0
+            Wm[d, i0] += 1 - lam
+            Wm[d, i1] += lam
+        return Wm
+
+    worst = 0.0
+    for (hi, wi), (ho, wo) in (((32, 56), (126, 224)), ((7, 7), (14, 14)), ((1, 1), (4, 7)), ((2, 2), (4, 7)),
+                               ((6, 6), (4, 7)), ((60, 80), (240, 320)), ((15, 20), (30, 40)), ((8, 10), (15, 20))):
+        x = torch.randn(1, 2, hi, wi, dtype=torch.float64)
+        y = F.interpolate(x, size=(ho, wo), mode="bilinear", align_corners=False)
+        z = torch.einsum("oh,bchw,pw->bcop", bilinear_1d(hi, ho), x, bilinear_1d(wi, wo))
+        worst = max(worst, maxabs(y, z))
+    check(worst < 1e-12, f"bilinear (align_corners=False) == src=max((d+.5)in/out-.5,0) formula (max|d| {worst:.1e})")
+
+    def pool_1d(n_in, s):
+        Wm = torch.zeros(s, n_in, dtype=torch.float64)
+        for o in range(s):
+            a, b = (o * n_in) // s, -((-(o + 1) * n_in) // s)
+            Wm[o, a:b] = 1.0 / (b - a)
+        return Wm
+
+    worst = 0.0
+    for h, w in ((7, 7), (8, 10), (4, 7), (1, 1), (3, 5)):
+        for s in (1, 2, 3, 6):
+            x = torch.randn(1, 2, h, w, dtype=torch.float64)
+            y = F.adaptive_avg_pool2d(x, s)
+            z = torch.einsum("oh,bchw,pw->bcop", pool_1d(h, s), x, pool_1d(w, s))
+            worst = max(worst, maxabs(y, z))
+    check(worst < 1e-12, f"adaptive avg pool == bins [floor(o*In/S), ceil((o+1)*In/S)) (max|d| {worst:.1e})")
+
+
 def check_refine_and_fusion():
     section("refinement and fusion sanity (§5, §7)")
     torch.manual_seed(6)
@@ -487,12 +529,44 @@ def check_export():
           f"SwinDRNet-style dict: loaded {len(rep3['loaded'])}, skipped {[k for k, _ in rep3['skipped']]}")
 
 
+def check_goldens():
+    section("committed goldens reproduce (tests/golden)")
+    import hashlib
+    from safetensors import safe_open
+    gdir = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "golden")
+    wpath = os.path.join(gdir, "tiny_weights.safetensors")
+    if not os.path.exists(wpath):
+        print("  info  no goldens yet (run make_goldens.py)")
+        return
+    wsha = hashlib.sha256(open(wpath, "rb").read()).hexdigest()
+    m64, cfg, meta = load_dcirnet_safetensors(wpath, torch.float64)
+    check(cfg == DcirConfig.tiny() and meta["format"] == "dcirnet/1", "tiny_weights.safetensors: dcirnet/1, tiny config")
+    with safe_open(wpath, framework="pt") as f:
+        dts = {str(f.get_tensor(k).dtype) for k in f.keys()}
+        g3 = f.get_tensor("refine.cspn.weight3x3.conv.1.conv.bn.weight")
+    check(dts == {"torch.float16", "torch.int64"} and bool((g3.abs() > 0.1).all()),
+          f"weights stored f16/int64 ({sorted(dts)}); affinity heads' 2nd BN gamma non-zero "
+          f"(min |gamma| {float(g3.abs().min()):.3f})")
+    for fn in sorted(os.listdir(gdir)):
+        if not re.match(r"tiny_\d+x\d+\.safetensors$", fn):
+            continue
+        with safe_open(os.path.join(gdir, fn), framework="pt") as f:
+            gm = f.metadata()
+            t = {k: f.get_tensor(k) for k in f.keys()}
+        with torch.no_grad():
+            _, _, aux = m64(t["rgb"].double(), t["depth_raw"].double(), return_aux=True)
+        worst = max(maxrel(t[k], aux[k].float()) for k in t if k not in ("rgb", "depth_raw"))
+        check(gm.get("weights_sha256") == wsha and worst <= 1e-7,
+              f"{fn}: {len(t) - 2} outputs recomputed in f64 match the stored f32 (max rel {worst:.1e}); "
+              f"weights sha256 matches")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the timm / torchvision comparisons")
     args = ap.parse_args()
-    steps = [check_param_counts, check_config_and_names, check_swin_semantics, check_refine_and_fusion,
-             check_folding, check_loss, check_export]
+    steps = [check_param_counts, check_config_and_names, check_swin_semantics, check_resize_and_pool_formulas, check_refine_and_fusion,
+             check_folding, check_loss, check_export, check_goldens]
     if not args.quick:
         steps += [check_timm, check_torchvision]
     for s in steps:

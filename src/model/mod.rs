@@ -1,0 +1,12 @@
+//! The network, in modules named as in the architecture document: configuration, weights, the
+//! Swin backbone branches, fusion, decoder and refinement.
+
+pub mod backbone;
+pub mod config;
+pub mod input;
+pub mod layers;
+pub mod schema;
+pub mod weights;
+
+pub use config::{DcirConfig, FusionGate, FusionMode};
+pub use weights::WeightStore;
