@@ -135,6 +135,23 @@ impl Graph {
         Ok(self.add(name, shape, layout, TensorKind::Weight(data)))
     }
 
+    /// Gives `t` another shape with the same number of elements, e.g. Swin tokens `[h·w, C]` as
+    /// the feature map `[h, w, C]` they are (both row-major, channels last). Only the
+    /// description changes: the tensor keeps its storage, and ops already built on it keep
+    /// their parameters.
+    pub fn reshape(&mut self, t: TensorId, shape: &[usize], layout: Layout) -> Result<()> {
+        let info = &mut self.tensors[t.0];
+        if shape.iter().product::<usize>() != info.len() {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: format!("cannot view shape {:?} as {shape:?}", info.shape),
+            });
+        }
+        info.shape = shape.to_vec();
+        info.layout = layout;
+        Ok(())
+    }
+
     /// A new intermediate tensor, to be written by a node.
     pub fn tensor(&mut self, name: &str, shape: &[usize], layout: Layout) -> TensorId {
         self.add(name, shape, layout, TensorKind::Intermediate)

@@ -3,6 +3,8 @@
 
 pub mod backbone;
 pub mod config;
+pub mod convs;
+pub mod fusion;
 pub mod input;
 pub mod layers;
 pub mod schema;

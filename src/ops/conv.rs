@@ -16,6 +16,7 @@
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
 use crate::error::{Error, Result};
 use crate::graph::{Dispatch, Graph, Layout, TensorId};
+use std::sync::Arc;
 
 /// PyTorch's BatchNorm2d epsilon.
 pub const BN_EPS: f32 = 1e-5;
@@ -244,17 +245,43 @@ pub fn conv_weight_from(
     segments: &[Segment],
     out_align: usize,
 ) -> Result<ConvWeight> {
+    let w = Arc::new(pack_conv(name, p, segments, out_align)?);
+    let bias = pack_bias(p, out_align).map(Arc::new);
+    conv_weight_packed(g, name, p.shape(), segments, out_align, w, bias)
+}
+
+impl ConvParams {
+    /// `[cout, cin, kh, kw]`.
+    pub fn shape(&self) -> [usize; 4] {
+        [self.cout, self.cin, self.kh, self.kw]
+    }
+}
+
+fn check_segments(name: &str, cin: usize, segments: &[Segment]) -> Result<usize> {
     let total: usize = segments.iter().map(|s| s.cin).sum();
-    if total != p.cin || segments.iter().any(|s| s.padded < s.cin || s.cin == 0) {
+    if total != cin || segments.iter().any(|s| s.padded < s.cin || s.cin == 0) {
         return Err(Error::Shape(format!(
-            "{name}: input segments {segments:?} do not cover the weight's {} input channels",
-            p.cin
+            "{name}: input segments {segments:?} do not cover the weight's {cin} input channels"
         )));
     }
-    let b_tap: usize = segments.iter().map(|s| s.padded).sum();
-    let n = p.cout.div_ceil(out_align.max(1)) * out_align.max(1);
+    Ok(segments.iter().map(|s| s.padded).sum())
+}
+
+fn padded_out(cout: usize, out_align: usize) -> usize {
+    cout.div_ceil(out_align.max(1)) * out_align.max(1)
+}
+
+/// B of the implicit GEMM: `[kh·kw·b_tap, ldb]` with row `tap·b_tap + (padded offset of the
+/// segment) + ci`, zero rows for padded input channels and zero columns past `cout`.
+pub fn pack_conv(
+    name: &str,
+    p: &ConvParams,
+    segments: &[Segment],
+    out_align: usize,
+) -> Result<Vec<f32>> {
+    let b_tap = check_segments(name, p.cin, segments)?;
     let ntaps = p.kh * p.kw;
-    let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
+    let ldb = padded_out(p.cout, out_align).div_ceil(B_ALIGN) * B_ALIGN;
     let mut packed = vec![0.0f32; ntaps * b_tap * ldb];
     let (mut real, mut row) = (0, 0);
     for s in segments {
@@ -269,27 +296,50 @@ pub fn conv_weight_from(
         real += s.cin;
         row += s.padded;
     }
-    let w = g.weight(
+    Ok(packed)
+}
+
+/// The bias padded with zeros to the packed output channels.
+pub fn pack_bias(p: &ConvParams, out_align: usize) -> Option<Vec<f32>> {
+    p.bias.as_ref().map(|b| {
+        let mut b = b.clone();
+        b.resize(padded_out(p.cout, out_align), 0.0);
+        b
+    })
+}
+
+/// A conv weight from [`pack_conv`] / [`pack_bias`] output (shared, not copied: weights packed
+/// once per store serve every graph). `shape` is the PyTorch `[cout, cin, kh, kw]`.
+pub fn conv_weight_packed(
+    g: &mut Graph,
+    name: &str,
+    shape: [usize; 4],
+    segments: &[Segment],
+    out_align: usize,
+    w: Arc<Vec<f32>>,
+    bias: Option<Arc<Vec<f32>>>,
+) -> Result<ConvWeight> {
+    let [cout, cin, kh, kw] = shape;
+    let b_tap = check_segments(name, cin, segments)?;
+    let n = padded_out(cout, out_align);
+    let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
+    let w = g.weight_shared(
         &format!("{name}.weight"),
-        &[ntaps * b_tap, ldb],
+        &[kh * kw * b_tap, ldb],
         Layout::Packed,
-        packed,
+        w,
     )?;
-    let bias = match &p.bias {
-        Some(b) => {
-            let mut b = b.clone();
-            b.resize(n, 0.0);
-            Some(g.weight(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?)
-        }
+    let bias = match bias {
+        Some(b) => Some(g.weight_shared(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?),
         None => None,
     };
     Ok(ConvWeight {
         w,
         bias,
-        cout: p.cout,
+        cout,
         n,
-        kh: p.kh,
-        kw: p.kw,
+        kh,
+        kw,
         segments: segments.to_vec(),
         b_tap,
     })

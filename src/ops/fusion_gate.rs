@@ -61,16 +61,15 @@ pub fn variants() -> Vec<KernelKey> {
     v
 }
 
-/// Packs the six single-output CBS convs (BN folded) as one 7×7 conv over `cat[R, D]` with
-/// outputs (proj_rgb, ms_rgb_3, ms_rgb_7, proj_depth, ms_depth_3, ms_depth_7, 0, 0). Each conv
-/// is `[1, C, k, k]` with k ∈ {3, 7}, already folded (bias = folded BN shift).
-pub fn single_convs(
-    g: &mut Graph,
+/// The six single-output CBS convs (BN folded) as one 7×7 conv over `cat[R, D]` with outputs
+/// (proj_rgb, ms_rgb_3, ms_rgb_7, proj_depth, ms_depth_3, ms_depth_7). Each conv is
+/// `[1, C, k, k]` with odd k ≤ 7, already folded (bias = folded BN shift).
+pub fn single_conv_params(
     name: &str,
     c: usize,
     rgb: [&ConvParams; 3],
     depth: [&ConvParams; 3],
-) -> Result<ConvWeight> {
+) -> Result<ConvParams> {
     let mut weight = vec![0.0f32; 6 * 2 * c * 49];
     let mut bias = vec![0.0f32; 6];
     for (o, (p, side)) in rgb
@@ -97,7 +96,18 @@ pub fn single_convs(
         }
         bias[o] = p.bias.as_ref().map_or(0.0, |b| b[0]);
     }
-    let params = ConvParams::new(name, &[6, 2 * c, 7, 7], weight, Some(bias))?;
+    ConvParams::new(name, &[6, 2 * c, 7, 7], weight, Some(bias))
+}
+
+/// [`single_conv_params`] packed for the graph, outputs padded to 8 channels.
+pub fn single_convs(
+    g: &mut Graph,
+    name: &str,
+    c: usize,
+    rgb: [&ConvParams; 3],
+    depth: [&ConvParams; 3],
+) -> Result<ConvWeight> {
+    let params = single_conv_params(name, c, rgb, depth)?;
     let seg = Segment { cin: c, padded: c };
     conv::conv_weight_from(g, name, &params, &[seg, seg], 4)
 }
@@ -120,13 +130,9 @@ pub fn single_conv_outputs(
     )
 }
 
-/// Packs the two folded `CBS(2→1, 5×5)` mix convs (rgb, depth) for the gate kernel.
-pub fn mix_weights(
-    g: &mut Graph,
-    name: &str,
-    rgb: &ConvParams,
-    depth: &ConvParams,
-) -> Result<TensorId> {
+/// The two folded `CBS(2→1, 5×5)` mix convs (rgb, depth) as the gate kernel reads them:
+/// `[rgb weights (50), depth weights (50), rgb bias, depth bias]`.
+pub fn mix_values(name: &str, rgb: &ConvParams, depth: &ConvParams) -> Result<Vec<f32>> {
     let mut v = Vec::with_capacity(102);
     for p in [rgb, depth] {
         if (p.cout, p.cin, p.kh, p.kw) != (1, 2, 5, 5) {
@@ -139,6 +145,17 @@ pub fn mix_weights(
     }
     v.push(rgb.bias.as_ref().map_or(0.0, |b| b[0]));
     v.push(depth.bias.as_ref().map_or(0.0, |b| b[0]));
+    Ok(v)
+}
+
+/// [`mix_values`] as a graph weight.
+pub fn mix_weights(
+    g: &mut Graph,
+    name: &str,
+    rgb: &ConvParams,
+    depth: &ConvParams,
+) -> Result<TensorId> {
+    let v = mix_values(name, rgb, depth)?;
     g.weight(&format!("{name}.mix"), &[102], Layout::Packed, v)
 }
 

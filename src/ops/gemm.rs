@@ -329,6 +329,19 @@ pub fn linear(
     epilogue: Epilogue,
     label: &str,
 ) -> Result<TensorId> {
+    let act = if epilogue.gelu { Act::Gelu } else { Act::None };
+    linear_act(g, a, w, act, epilogue.residual, label)
+}
+
+/// [`linear`] with any activation: `act(a · w + bias) + residual`.
+pub fn linear_act(
+    g: &mut Graph,
+    a: TensorId,
+    w: &LinearWeight,
+    act: Act,
+    residual: Option<TensorId>,
+    label: &str,
+) -> Result<TensorId> {
     let shape = g.shape(a).to_vec();
     let k = *shape.last().unwrap_or(&0);
     if k != w.k {
@@ -340,7 +353,7 @@ pub fn linear(
     let m = shape.iter().rev().skip(1).product::<usize>();
     let mut out_shape = shape.clone();
     *out_shape.last_mut().unwrap() = w.n;
-    if let Some(r) = epilogue.residual {
+    if let Some(r) = residual {
         if g.shape(r).iter().product::<usize>() != m * w.n {
             return Err(Error::Shape(format!(
                 "{label}: residual {:?} does not match output {out_shape:?}",
@@ -352,7 +365,15 @@ pub fn linear(
     let out = g.tensor(label, &out_shape, layout);
     let ldb = g.shape(w.w)[1];
     let profile = g.profile();
-    let key = kernel(profile, k, w.n, w.bias.is_some(), &epilogue);
+    let key = Variant {
+        a: AMode::Matrix,
+        avec4: k.is_multiple_of(4),
+        cvec4: w.n.is_multiple_of(4),
+        bias: w.bias.is_some(),
+        act,
+        residual: residual.is_some(),
+    }
+    .key(profile);
     let params = GemmParams {
         m: m as u32,
         n: w.n as u32,
@@ -367,7 +388,7 @@ pub fn linear(
     if let Some(b) = w.bias {
         d = d.read(3, b);
     }
-    if let Some(r) = epilogue.residual {
+    if let Some(r) = residual {
         d = d.read(4, r);
     }
     d = d.write(5, out);

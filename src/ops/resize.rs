@@ -80,25 +80,41 @@ fn dispatch(
 pub fn resize(
     g: &mut Graph,
     x: TensorId,
+    size: (usize, usize),
+    add: Option<TensorId>,
+    label: &str,
+) -> Result<TensorId> {
+    let (_, _, c) = hwc(g, x, label)?;
+    resize_channels(g, x, (0, c), size, add, label)
+}
+
+/// [`resize`] of channels `offset..offset + count` of `x` only; returns `[out_h, out_w, count]`.
+pub fn resize_channels(
+    g: &mut Graph,
+    x: TensorId,
+    (offset, count): (usize, usize),
     (out_h, out_w): (usize, usize),
     add: Option<TensorId>,
     label: &str,
 ) -> Result<TensorId> {
     let (_, _, c) = hwc(g, x, label)?;
-    if out_h == 0 || out_w == 0 {
-        return Err(Error::Shape(format!("{label}: resize to {out_h}x{out_w}")));
+    if out_h == 0 || out_w == 0 || count == 0 || offset + count > c {
+        return Err(Error::Shape(format!(
+            "{label}: resize channels {offset}..{} of {c} to {out_h}x{out_w}",
+            offset + count
+        )));
     }
     if let Some(a) = add {
-        if g.shape(a) != [out_h, out_w, c] {
+        if g.shape(a) != [out_h, out_w, count] {
             return Err(Error::Shape(format!(
-                "{label}: cannot add {:?} to a [{out_h}, {out_w}, {c}] resize",
+                "{label}: cannot add {:?} to a [{out_h}, {out_w}, {count}] resize",
                 g.shape(a)
             )));
         }
     }
-    let out = g.tensor(label, &[out_h, out_w, c], Layout::Hwc);
-    let d = dispatch(g, x, (0, c), out, (c, 0, c), false, add);
-    g.push(label, vec![d], (out_h * out_w * c * 8) as u64);
+    let out = g.tensor(label, &[out_h, out_w, count], Layout::Hwc);
+    let d = dispatch(g, x, (offset, count), out, (count, 0, count), false, add);
+    g.push(label, vec![d], (out_h * out_w * count * 8) as u64);
     Ok(out)
 }
 

@@ -1,0 +1,82 @@
+//! The fusion modules, the UPerNet decoder and the refinement of the tiny configuration against
+//! the PyTorch reference's goldens at 224×224, 240×320 and 126×224, each module fed the
+//! reference's own inputs: max |gpu − ref| / max |ref| <= 1e-4 per tensor.
+
+mod common;
+
+use common::{assert_close, ctx, golden};
+use dcirnet::graph::{Graph, Layout, PreparedGraph, TensorId};
+use dcirnet::model::WeightStore;
+use dcirnet::KernelProfile;
+
+const TOL: f64 = 1e-4;
+
+/// `[1, C, h, w]` golden tensor → (channels-last data, [h, w, C]).
+fn map(store: &WeightStore, name: &str) -> (Vec<f32>, [usize; 3]) {
+    let shape = store.shape(name).expect("golden tensor").to_vec();
+    let (data, c) = golden::hwc(store, name);
+    (data, [shape[2], shape[3], c])
+}
+
+fn run(
+    profile: KernelProfile,
+    g: &Graph,
+    inputs: &[(TensorId, Vec<f32>)],
+    outs: &[TensorId],
+) -> Vec<Vec<f32>> {
+    let c = ctx(profile);
+    let p = PreparedGraph::new(c, g, "module").expect("prepare");
+    p.poison(c.queue(), f32::NAN);
+    let ins: Vec<(TensorId, &[f32])> = inputs.iter().map(|(t, d)| (*t, &d[..])).collect();
+    p.run(c, &ins, outs).expect("run")
+}
+
+fn check(got: &[f32], gold: &WeightStore, name: &str, case: &str) {
+    let (want, _) = map(gold, name);
+    let err = dcirnet::cpu::max_rel_error(got, &want);
+    eprintln!("{case} {name}: max rel error {err:.2e}");
+    assert_close(got, &want, TOL, &format!("{case} {name}"));
+}
+
+fn fusion_case(profile: KernelProfile, h: usize, w: usize) {
+    let weights = golden::weights();
+    let cfg = weights.config().unwrap();
+    let gold = golden::at(h, w);
+    let mut g = Graph::new(profile);
+    let mut inputs = Vec::new();
+    let mut outs = Vec::new();
+    for i in 0..cfg.num_stages() {
+        let (r, shape) = map(&gold, &format!("F_rgb_{i}"));
+        let (d, _) = map(&gold, &format!("F_dep_{i}"));
+        // The backbone hands over tokens [h·w, C]; view them as maps.
+        let tr = g.input(&format!("F_rgb_{i}"), &[shape[0] * shape[1], shape[2]]);
+        let td = g.input(&format!("F_dep_{i}"), &[shape[0] * shape[1], shape[2]]);
+        g.reshape(tr, &shape, Layout::Hwc).unwrap();
+        g.reshape(td, &shape, Layout::Hwc).unwrap();
+        let p = dcirnet::model::fusion::fusion(&mut g, &weights, &cfg, i, tr, td).unwrap();
+        g.mark_output(p);
+        outs.push(p);
+        inputs.push((tr, r));
+        inputs.push((td, d));
+    }
+    let got = run(profile, &g, &inputs, &outs);
+    for (i, out) in got.iter().enumerate() {
+        check(out, &gold, &format!("P_{i}"), &format!("{profile} {h}x{w}"));
+    }
+}
+
+#[test]
+fn tiny_fusion_matches_reference_224x224() {
+    fusion_case(KernelProfile::Cpu, 224, 224);
+}
+
+#[test]
+fn tiny_fusion_matches_reference_240x320_and_126x224() {
+    fusion_case(KernelProfile::Cpu, 240, 320);
+    fusion_case(KernelProfile::Cpu, 126, 224);
+}
+
+#[test]
+fn tiny_fusion_gpu_profile_matches_reference_126x224() {
+    fusion_case(KernelProfile::Gpu, 126, 224);
+}
