@@ -80,3 +80,45 @@ fn tiny_fusion_matches_reference_240x320_and_126x224() {
 fn tiny_fusion_gpu_profile_matches_reference_126x224() {
     fusion_case(KernelProfile::Gpu, 126, 224);
 }
+
+fn decoder_case(profile: KernelProfile, h: usize, w: usize, cat: dcirnet::model::decoder::CatMode) {
+    let weights = golden::weights();
+    let cfg = weights.config().unwrap();
+    let gold = golden::at(h, w);
+    let mut g = Graph::new(profile);
+    let mut inputs = Vec::new();
+    let mut ps = Vec::new();
+    for i in 0..cfg.num_stages() {
+        let (data, shape) = map(&gold, &format!("P_{i}"));
+        let t = g.input(&format!("P_{i}"), &shape);
+        inputs.push((t, data));
+        ps.push(t);
+    }
+    let dec = dcirnet::model::decoder::decoder(&mut g, &weights, &cfg, &ps, (h, w), cat).unwrap();
+    g.mark_output(dec.f_dec);
+    g.mark_output(dec.d0);
+    let got = run(profile, &g, &inputs, &[dec.f_dec, dec.d0]);
+    let case = format!("{profile} {h}x{w} {cat:?}");
+    check(&got[0], &gold, "F_dec", &case);
+    check(&got[1], &gold, "D0", &case);
+}
+
+#[test]
+fn tiny_decoder_matches_reference_224x224() {
+    use dcirnet::model::decoder::CatMode;
+    decoder_case(KernelProfile::Cpu, 224, 224, CatMode::Materialise);
+    decoder_case(KernelProfile::Cpu, 224, 224, CatMode::Fused);
+}
+
+#[test]
+fn tiny_decoder_matches_reference_240x320_and_126x224() {
+    use dcirnet::model::decoder::CatMode;
+    decoder_case(KernelProfile::Cpu, 240, 320, CatMode::Auto);
+    decoder_case(KernelProfile::Cpu, 126, 224, CatMode::Fused);
+}
+
+#[test]
+fn tiny_decoder_gpu_profile_matches_reference_126x224() {
+    use dcirnet::model::decoder::CatMode;
+    decoder_case(KernelProfile::Gpu, 126, 224, CatMode::Fused);
+}

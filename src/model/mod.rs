@@ -4,6 +4,7 @@
 pub mod backbone;
 pub mod config;
 pub mod convs;
+pub mod decoder;
 pub mod fusion;
 pub mod input;
 pub mod layers;

@@ -1,0 +1,210 @@
+//! The UPerNet decoder `decode_head_depth_restoration` (SwinDRNet `UPerHead`, architecture §6):
+//! PPM on P3, lateral 1×1 convs, the top-down path, the FPN 3×3 convs and `fpn_bottleneck`, then
+//! `conv_seg` and the bilinear resize to the input size.
+//!
+//! Every `cat` + `resize` feeding a conv is read by the conv itself (its A-read resamples the
+//! smaller maps), except `fpn_bottleneck`'s, which is materialised when that is allowed and
+//! faster (see [`CatMode`]).
+
+use super::config::DcirConfig;
+use super::convs::{self, ConvLayer};
+use super::WeightStore;
+use crate::error::{Error, Result};
+use crate::graph::{Graph, TensorId};
+use crate::ops::conv::{self, ConvInput, ConvSpec, Segment};
+use crate::ops::gemm::{self, Act};
+use crate::ops::resize;
+
+const PREFIX: &str = "decode_head_depth_restoration";
+
+/// The largest tensor the engine plans to bind (WebGPU's default `max_storage_buffer_binding_size`,
+/// lavapipe's too).
+pub const BINDING_LIMIT: u64 = 128 << 20;
+
+/// How `fpn_bottleneck` reads `cat[O0, up(O1), up(O2), up(O3)]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CatMode {
+    /// Materialise it when it fits [`BINDING_LIMIT`] (measured faster on lavapipe), else read the
+    /// four levels through the resampling A-read.
+    #[default]
+    Auto,
+    /// Always materialise the concatenation, then one conv.
+    Materialise,
+    /// Always read the four levels through the A-read (one accumulating dispatch per level).
+    Fused,
+}
+
+/// The decoder's outputs.
+#[derive(Clone, Copy, Debug)]
+pub struct Decoded {
+    /// F_dec `[h0, w0, channels]`, handed to the refinement.
+    pub f_dec: TensorId,
+    /// The coarse depth D0 `[H, W, 1]`.
+    pub d0: TensorId,
+}
+
+fn module(name: &str, cout: usize, cin: usize, k: usize) -> (String, String, [usize; 4]) {
+    (
+        format!("{PREFIX}.{name}.conv"),
+        format!("{PREFIX}.{name}.bn"),
+        [cout, cin, k, k],
+    )
+}
+
+/// The decoder on P_0..P_3 (`[h_i, w_i, C_i]`), for an input image of `out_size`.
+pub fn decoder(
+    g: &mut Graph,
+    store: &WeightStore,
+    cfg: &DcirConfig,
+    p: &[TensorId],
+    out_size: (usize, usize),
+    cat_mode: CatMode,
+) -> Result<Decoded> {
+    let n = cfg.num_stages();
+    let ch = cfg.decoder_channels;
+    if p.len() != n || n < 2 {
+        return Err(Error::Shape(format!(
+            "{PREFIX}: {} stage maps for {n} stages",
+            p.len()
+        )));
+    }
+    let mut sizes = Vec::with_capacity(n);
+    for (i, &t) in p.iter().enumerate() {
+        match *g.shape(t) {
+            [h, w, c] if c == cfg.stage_channels(i) => sizes.push((h, w)),
+            ref s => {
+                return Err(Error::Shape(format!(
+                    "{PREFIX}: P_{i} is {s:?}, expected [h, w, {}]",
+                    cfg.stage_channels(i)
+                )))
+            }
+        }
+    }
+    g.set_stage(PREFIX);
+    let relu3 = ConvSpec::same(3, Act::Relu);
+
+    // Lateral 1x1 ConvModules.
+    let mut lat = Vec::with_capacity(n);
+    for (i, &t) in p.iter().enumerate().take(n - 1) {
+        let (conv, bn, shape) = module(&format!("lateral_convs.{i}"), ch, cfg.stage_channels(i), 1);
+        let l = ConvLayer {
+            conv: &conv,
+            shape,
+            bias: false,
+            bn: Some(&bn),
+        };
+        let w = convs::linear_1x1(g, store, &l)?;
+        lat.push(gemm::linear_act(g, t, &w, Act::Relu, None, &conv)?);
+    }
+
+    // PSP on P3: pooled maps through 1x1 ConvModules, then the 3x3 bottleneck over
+    // cat[P3, up(pooled)...], the pooled maps resized in the A-read.
+    let p3 = p[n - 1];
+    let c3 = cfg.stage_channels(n - 1);
+    let mut inputs: Vec<ConvInput> = vec![p3.into()];
+    for (k, &s) in cfg.pool_scales.iter().enumerate() {
+        let name = format!("{PREFIX}.psp_modules.{k}");
+        let pooled = resize::adaptive_avg_pool(g, p3, (s, s), &format!("{name}.0"))?;
+        let (conv, bn, shape) = module(&format!("psp_modules.{k}.1"), ch, c3, 1);
+        let l = ConvLayer {
+            conv: &conv,
+            shape,
+            bias: false,
+            bn: Some(&bn),
+        };
+        let w = convs::linear_1x1(g, store, &l)?;
+        inputs.push(gemm::linear_act(g, pooled, &w, Act::Relu, None, &conv)?.into());
+    }
+    let cin = c3 + cfg.pool_scales.len() * ch;
+    let (conv, bn, shape) = module("bottleneck", ch, cin, 3);
+    let l = ConvLayer {
+        conv: &conv,
+        shape,
+        bias: false,
+        bn: Some(&bn),
+    };
+    let mut segs = vec![Segment {
+        cin: c3,
+        padded: c3,
+    }];
+    segs.extend(vec![
+        Segment {
+            cin: ch,
+            padded: ch
+        };
+        cfg.pool_scales.len()
+    ]);
+    let w = convs::packed_conv(g, store, &conv, shape, true, &segs, 1, || {
+        convs::params(store, &l)
+    })?;
+    let l3 = conv::conv2d_cat(g, &inputs, Some(sizes[n - 1]), &w, relu3, &conv)?;
+    lat.push(l3);
+
+    // Top-down: L_{i-1} += resize(L_i), in place in PyTorch, a resize with an add here.
+    for i in (1..n).rev() {
+        let name = format!("{PREFIX}.top_down.{i}");
+        lat[i - 1] = resize::resize(g, lat[i], sizes[i - 1], Some(lat[i - 1]), &name)?;
+    }
+
+    // FPN 3x3 ConvModules; O3 = L3.
+    let mut outs = Vec::with_capacity(n);
+    for (i, &l) in lat.iter().enumerate().take(n - 1) {
+        let (conv, bn, shape) = module(&format!("fpn_convs.{i}"), ch, ch, 3);
+        let layer = ConvLayer {
+            conv: &conv,
+            shape,
+            bias: false,
+            bn: Some(&bn),
+        };
+        let w = convs::conv(g, store, &layer, 1)?;
+        outs.push(conv::conv2d(g, l, &w, relu3, &conv)?);
+    }
+    outs.push(lat[n - 1]);
+
+    // fpn_bottleneck over cat[O0, up(O1), ...] at level-0 size.
+    let (conv, bn, shape) = module("fpn_bottleneck", ch, n * ch, 3);
+    let layer = ConvLayer {
+        conv: &conv,
+        shape,
+        bias: false,
+        bn: Some(&bn),
+    };
+    let cat_bytes = (sizes[0].0 * sizes[0].1 * n * ch * 4) as u64;
+    let fused = match cat_mode {
+        CatMode::Fused => true,
+        CatMode::Materialise => false,
+        CatMode::Auto => cat_bytes > BINDING_LIMIT,
+    };
+    let f_dec = if fused {
+        let segs = vec![
+            Segment {
+                cin: ch,
+                padded: ch
+            };
+            n
+        ];
+        let w = convs::packed_conv(g, store, &conv, shape, true, &segs, 1, || {
+            convs::params(store, &layer)
+        })?;
+        let ins: Vec<ConvInput> = outs.iter().map(|&t| t.into()).collect();
+        conv::conv2d_cat(g, &ins, Some(sizes[0]), &w, relu3, &conv)?
+    } else {
+        let cat = resize::concat(g, &outs, sizes[0], 1, &format!("{PREFIX}.fpn_cat"))?;
+        let w = convs::conv(g, store, &layer, 1)?;
+        conv::conv2d(g, cat, &w, relu3, &conv)?
+    };
+
+    // conv_seg (512 -> 1, bias; outputs padded to 4 so it stays on the vec4 store path), then
+    // channel 0 resized to the input size.
+    let seg_name = format!("{PREFIX}.conv_seg");
+    let seg_layer = ConvLayer {
+        conv: &seg_name,
+        shape: [1, ch, 1, 1],
+        bias: true,
+        bn: None,
+    };
+    let w = convs::conv(g, store, &seg_layer, 4)?;
+    let seg = conv::conv2d(g, f_dec, &w, ConvSpec::same(1, Act::None), &seg_name)?;
+    let d0 = resize::resize_channels(g, seg, (0, 1), out_size, None, &format!("{PREFIX}.d0"))?;
+    Ok(Decoded { f_dec, d0 })
+}
