@@ -122,3 +122,50 @@ fn tiny_decoder_gpu_profile_matches_reference_126x224() {
     use dcirnet::model::decoder::CatMode;
     decoder_case(KernelProfile::Gpu, 126, 224, CatMode::Fused);
 }
+
+fn refinement_case(profile: KernelProfile, h: usize, w: usize) {
+    let weights = golden::weights();
+    let cfg = weights.config().unwrap();
+    let gold = golden::at(h, w);
+    let mut g = Graph::new(profile);
+    let mut inputs = Vec::new();
+    let mut input = |g: &mut Graph, name: &str| {
+        let (data, shape) = map(&gold, name);
+        let t = g.input(name, &shape);
+        inputs.push((t, data));
+        t
+    };
+    let f_dec = input(&mut g, "F_dec");
+    let rgb = input(&mut g, "rgb");
+    let raw = input(&mut g, "depth_raw");
+    let d0 = input(&mut g, "D0");
+    let r = dcirnet::model::refinement::refinement(&mut g, &weights, &cfg, f_dec, rgb, raw, d0)
+        .unwrap();
+    let mut names = vec!["phi", "beta", "M", "L", "alpha", "D_ref"];
+    let mut outs = vec![r.phi, r.beta, r.m, r.l, r.alpha, r.d_ref];
+    if gold.shape("G").is_some() {
+        names.push("G");
+        outs.push(r.g);
+    }
+    outs.iter().for_each(|&t| g.mark_output(t));
+    let got = run(profile, &g, &inputs, &outs);
+    for (out, name) in got.iter().zip(&names) {
+        check(out, &gold, name, &format!("{profile} {h}x{w}"));
+    }
+}
+
+#[test]
+fn tiny_refinement_matches_reference_224x224() {
+    refinement_case(KernelProfile::Cpu, 224, 224);
+}
+
+#[test]
+fn tiny_refinement_matches_reference_240x320_and_126x224() {
+    refinement_case(KernelProfile::Cpu, 240, 320);
+    refinement_case(KernelProfile::Cpu, 126, 224);
+}
+
+#[test]
+fn tiny_refinement_gpu_profile_matches_reference_126x224() {
+    refinement_case(KernelProfile::Gpu, 126, 224);
+}

@@ -8,6 +8,7 @@ pub mod decoder;
 pub mod fusion;
 pub mod input;
 pub mod layers;
+pub mod refinement;
 pub mod schema;
 pub mod weights;
 
