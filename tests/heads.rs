@@ -450,7 +450,8 @@ fn fusion_gating_matches_reference_in_both_profiles() {
         let (h, w) = (size(&mut r, 3, 19), size(&mut r, 3, 23));
         let rm = random_map(&mut r, h, w, c);
         let dm = random_map(&mut r, h, w, c);
-        let mut ws: Vec<(Vec<f32>, (usize, usize, usize, usize), BatchNorm)> = Vec::new();
+        type Layer = (Vec<f32>, (usize, usize, usize, usize), BatchNorm);
+        let mut ws: Vec<Layer> = Vec::new();
         for k in [3, 3, 7, 3, 3, 7] {
             let scale = 2.0 / ((c * k * k) as f32).sqrt();
             ws.push((

@@ -152,9 +152,9 @@ impl ConvParams {
     /// map that follows the conv (an inference BatchNorm) into its weight and bias.
     pub fn affine(mut self, scale: &[f64], shift: &[f64]) -> Self {
         let per_out = self.cin * self.kh * self.kw;
-        for o in 0..self.cout {
-            for w in &mut self.weight[o * per_out..(o + 1) * per_out] {
-                *w = (*w as f64 * scale[o]) as f32;
+        for (ws, &s) in self.weight.chunks_mut(per_out).zip(scale) {
+            for w in ws {
+                *w = (*w as f64 * s) as f32;
             }
         }
         let bias = (0..self.cout)

@@ -34,7 +34,7 @@ pub fn depthwise_weight(
     weight: &[f32],
     bias: Option<&[f32]>,
 ) -> Result<DepthwiseWeight> {
-    if weight.len() % 9 != 0 || weight.is_empty() {
+    if !weight.len().is_multiple_of(9) || weight.is_empty() {
         return Err(Error::Tensor {
             name: format!("{name}.weight"),
             reason: format!("has {} values, expected [C, 1, 3, 3]", weight.len()),
