@@ -6,12 +6,15 @@
 //!   branch against the GEMM ceiling of the same run.
 //! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick]`: implicit-GEMM conv
 //!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
+//! - `bench heads [--config paper|tiny] [--size HxW] [--cat auto|fused|materialise]`: per-node
+//!   time of the fusion modules, the decoder and the refinement on random weights.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 
 mod bench_backbone;
 mod bench_conv;
 mod bench_gemm;
+mod bench_heads;
 mod parity;
 
 use dcirnet::model::WeightStore;
@@ -26,12 +29,13 @@ fn main() {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
             Some("conv") => bench_conv::run(&args[2..]),
+            Some("heads") => bench_heads::run(&args[2..]),
             other => Err(format!(
-                "unknown benchmark {other:?}; available: gemm, backbone, conv"
+                "unknown benchmark {other:?}; available: gemm, backbone, conv, heads"
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv [...] | cargo xtask parity [...]"
+            "usage: cargo xtask bench gemm|backbone|conv|heads [...] | cargo xtask parity [...]"
                 .to_string(),
         ),
     };
