@@ -106,14 +106,14 @@ fn decoder_case(profile: KernelProfile, h: usize, w: usize, cat: dcirnet::model:
 #[test]
 fn tiny_decoder_matches_reference_224x224() {
     use dcirnet::model::decoder::CatMode;
-    decoder_case(KernelProfile::Cpu, 224, 224, CatMode::Materialise);
+    decoder_case(KernelProfile::Cpu, 224, 224, CatMode::Auto);
     decoder_case(KernelProfile::Cpu, 224, 224, CatMode::Fused);
 }
 
 #[test]
 fn tiny_decoder_matches_reference_240x320_and_126x224() {
     use dcirnet::model::decoder::CatMode;
-    decoder_case(KernelProfile::Cpu, 240, 320, CatMode::Auto);
+    decoder_case(KernelProfile::Cpu, 240, 320, CatMode::PerLevel);
     decoder_case(KernelProfile::Cpu, 126, 224, CatMode::Fused);
 }
 

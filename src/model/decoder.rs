@@ -2,9 +2,8 @@
 //! PPM on P3, lateral 1×1 convs, the top-down path, the FPN 3×3 convs and `fpn_bottleneck`, then
 //! `conv_seg` and the bilinear resize to the input size.
 //!
-//! Every `cat` + `resize` feeding a conv is read by the conv itself (its A-read resamples the
-//! smaller maps), except `fpn_bottleneck`'s, which is materialised when that is allowed and
-//! faster (see [`CatMode`]).
+//! The PPM's `cat` + `resize` is read by the bottleneck conv itself (its A-read resamples the
+//! pooled maps); `fpn_bottleneck`'s has the choices of [`CatMode`].
 
 use super::config::DcirConfig;
 use super::convs::{self, ConvLayer};
@@ -24,13 +23,17 @@ pub const BINDING_LIMIT: u64 = 128 << 20;
 /// How `fpn_bottleneck` reads `cat[O0, up(O1), up(O2), up(O3)]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum CatMode {
-    /// Materialise it when it fits [`BINDING_LIMIT`] (measured faster on lavapipe), else read the
-    /// four levels through the resampling A-read.
+    /// [`CatMode::Materialise`] when the concatenation fits [`BINDING_LIMIT`], else
+    /// [`CatMode::PerLevel`] (both measured faster on lavapipe than [`CatMode::Fused`]).
     #[default]
     Auto,
-    /// Always materialise the concatenation, then one conv.
+    /// Materialise the concatenation, then one conv.
     Materialise,
-    /// Always read the four levels through the A-read (one accumulating dispatch per level).
+    /// Upsample each level to its own tensor (each a quarter of the concatenation), then one
+    /// conv reading the four (one accumulating dispatch per level).
+    PerLevel,
+    /// Read the four levels through the resampling A-read: no upsampled copy at all (the least
+    /// memory), one accumulating dispatch per level.
     Fused,
 }
 
@@ -170,12 +173,12 @@ pub fn decoder(
         bn: Some(&bn),
     };
     let cat_bytes = (sizes[0].0 * sizes[0].1 * n * ch * 4) as u64;
-    let fused = match cat_mode {
-        CatMode::Fused => true,
-        CatMode::Materialise => false,
-        CatMode::Auto => cat_bytes > BINDING_LIMIT,
+    let mode = match cat_mode {
+        CatMode::Auto if cat_bytes > BINDING_LIMIT => CatMode::PerLevel,
+        CatMode::Auto => CatMode::Materialise,
+        m => m,
     };
-    let f_dec = if fused {
+    let f_dec = if mode != CatMode::Materialise {
         let segs = vec![
             Segment {
                 cin: ch,
@@ -186,7 +189,15 @@ pub fn decoder(
         let w = convs::packed_conv(g, store, &conv, shape, true, &segs, 1, || {
             convs::params(store, &layer)
         })?;
-        let ins: Vec<ConvInput> = outs.iter().map(|&t| t.into()).collect();
+        let mut ins: Vec<ConvInput> = Vec::with_capacity(n);
+        for (i, &o) in outs.iter().enumerate() {
+            ins.push(if mode == CatMode::PerLevel && i > 0 {
+                let name = format!("{PREFIX}.fpn_up.{i}");
+                resize::resize(g, o, sizes[0], None, &name)?.into()
+            } else {
+                o.into()
+            });
+        }
         conv::conv2d_cat(g, &ins, Some(sizes[0]), &w, relu3, &conv)?
     } else {
         let cat = resize::concat(g, &outs, sizes[0], 1, &format!("{PREFIX}.fpn_cat"))?;

@@ -6,6 +6,7 @@
 //! configuration, the full-resolution refinement convs, and plain GEMMs of the same M×K×N.
 
 use dcirnet::graph::{Graph, PreparedGraph, TensorId};
+use dcirnet::model::decoder::CatMode;
 use dcirnet::ops::conv::{self, ConvParams, ConvSpec, Segment};
 use dcirnet::ops::gemm::{self, Act};
 use dcirnet::ops::resize;
@@ -20,7 +21,8 @@ fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
 
 /// What one case builds.
 enum Case {
-    /// A k×k conv, stride 1, same padding, ReLU, on an `h × w × cin` map.
+    /// A k×k conv, stride 1, same padding, ReLU, on an `h × w × cin` map (outputs padded to a
+    /// multiple of 4).
     Conv {
         h: usize,
         w: usize,
@@ -29,14 +31,15 @@ enum Case {
         k: usize,
     },
     /// A 3×3 conv over `levels` maps of `c` channels, level i at `(h >> i) × (w >> i)`, resized
-    /// to `h × w`: fused (read through the A-read) or materialised (concat, then one conv).
+    /// to `h × w`: materialised (concat, then one conv), per level (each level resized to a
+    /// tensor of its own, one conv reading all) or fused (read through the resampling A-read).
     Cat {
         h: usize,
         w: usize,
         c: usize,
         levels: usize,
         cout: usize,
-        fused: bool,
+        mode: CatMode,
     },
     /// A plain GEMM.
     Gemm { m: usize, k: usize, n: usize },
@@ -52,11 +55,8 @@ impl Case {
                 c,
                 levels,
                 cout,
-                fused,
-            } => format!(
-                "cat{levels}x{c}->{cout} @{h}x{w} {}",
-                if fused { "fused" } else { "materialised" }
-            ),
+                mode,
+            } => format!("cat{levels}x{c}->{cout} @{h}x{w} {mode:?}"),
             Case::Gemm { m, k, n } => format!("gemm {m}x{k}x{n}"),
         }
     }
@@ -74,15 +74,16 @@ impl Case {
         match *self {
             Case::Conv { h, w, cin, cout, k } => {
                 let x = g.input("x", &[h, w, cin]);
-                let cw = conv::conv_weight(
-                    &mut g,
+                // Narrow outputs padded to 4 channels, as the model packs them.
+                let p = ConvParams::new(
                     "w",
                     &[cout, cin, k, k],
-                    &random(cout * cin * k * k, rng),
-                    Some(&random(cout, rng)),
-                    None,
+                    random(cout * cin * k * k, rng),
+                    Some(random(cout, rng)),
                 )
                 .map_err(e)?;
+                let seg = [Segment { cin, padded: cin }];
+                let cw = conv::conv_weight_from(&mut g, "w", &p, &seg, 4).map_err(e)?;
                 out = conv::conv2d(&mut g, x, &cw, ConvSpec::same(k, Act::Relu), "conv")
                     .map_err(e)?;
                 inputs.push(x);
@@ -93,7 +94,7 @@ impl Case {
                 c,
                 levels,
                 cout,
-                fused,
+                mode,
             } => {
                 for l in 0..levels {
                     inputs.push(g.input(&format!("x{l}"), &[(h >> l).max(1), (w >> l).max(1), c]));
@@ -107,10 +108,19 @@ impl Case {
                 )
                 .map_err(e)?;
                 let spec = ConvSpec::same(3, Act::Relu);
-                if fused {
+                if mode != CatMode::Materialise {
                     let segs = vec![Segment { cin: c, padded: c }; levels];
                     let cw = conv::conv_weight_from(&mut g, "w", &p, &segs, 1).map_err(e)?;
-                    let ins: Vec<conv::ConvInput> = inputs.iter().map(|&t| t.into()).collect();
+                    let mut ins: Vec<conv::ConvInput> = Vec::new();
+                    for (l, &t) in inputs.iter().enumerate() {
+                        ins.push(if mode == CatMode::PerLevel && l > 0 {
+                            resize::resize(&mut g, t, (h, w), None, &format!("up{l}"))
+                                .map_err(e)?
+                                .into()
+                        } else {
+                            t.into()
+                        });
+                    }
                     out = conv::conv2d_cat(&mut g, &ins, Some((h, w)), &cw, spec, "conv")
                         .map_err(e)?;
                 } else {
@@ -189,7 +199,7 @@ fn cases(quick: bool) -> Vec<Case> {
             c: 64,
             levels: 4,
             cout: 64,
-            fused: false,
+            mode: CatMode::Materialise,
         },
         Case::Cat {
             h: 56,
@@ -197,7 +207,15 @@ fn cases(quick: bool) -> Vec<Case> {
             c: 64,
             levels: 4,
             cout: 64,
-            fused: true,
+            mode: CatMode::PerLevel,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 64,
+            levels: 4,
+            cout: 64,
+            mode: CatMode::Fused,
         },
         Case::Conv {
             h: 224,
@@ -266,7 +284,7 @@ fn cases(quick: bool) -> Vec<Case> {
                 c: 512,
                 levels: 4,
                 cout: 512,
-                fused: false,
+                mode: CatMode::Materialise,
             },
             Case::Cat {
                 h: 56,
@@ -274,7 +292,15 @@ fn cases(quick: bool) -> Vec<Case> {
                 c: 512,
                 levels: 4,
                 cout: 512,
-                fused: true,
+                mode: CatMode::PerLevel,
+            },
+            Case::Cat {
+                h: 56,
+                w: 56,
+                c: 512,
+                levels: 4,
+                cout: 512,
+                mode: CatMode::Fused,
             },
             Case::Conv {
                 h: 224,
