@@ -1,8 +1,8 @@
 //! The depth refinement `refine` (architecture §7): the full-resolution neck (D13) and CSPN++ in
 //! BP-Net's form (eqs. 6-8).
 //!
-//! Graph: `neck_reduce` (1×1) at 1/4 resolution; `neck_fuse` reads the reduced map through the
-//! resampling A-read (no upsampled copy) next to a packed `[rgb, D0, raw]` map; the five heads'
+//! Graph: `neck_reduce` (1×1) at 1/4 resolution; `neck_fuse` over the materialised
+//! `cat[up(r), rgb, D0, raw]` (channels padded to a multiple of 4); the five heads'
 //! first 3×3 layers (affinity k = 3, 5, 7, convmask, convck all read G) are one conv with 5·Cr
 //! outputs, and each second layer reads its slice of it; then the affinity normalisation, φ, β,
 //! the propagation (one node, ping-pong states), convct over `[G, D0, M, L]` and the α blend.
@@ -87,14 +87,16 @@ pub fn refinement(
         },
     )?;
     let r = gemm::linear_act(g, f_dec, &reduce, Act::Relu, None, &name)?;
-    let extra = resize::concat(
+    // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
+    // faster here than reading up(r) through the resampling A-read next to a packed
+    // [rgb, D0, raw] map (notes/kernels-heads.md).
+    let cat = resize::concat(
         g,
-        &[rgb, d0, raw],
+        &[r, rgb, d0, raw],
         (h, w),
         4,
-        &format!("{PREFIX}.neck_extra"),
+        &format!("{PREFIX}.neck_cat"),
     )?;
-    let extra_c = g.shape(extra)[2];
     let name = format!("{PREFIX}.neck_fuse");
     let (conv, bn) = (format!("{name}.conv"), format!("{name}.bn"));
     let layer = ConvLayer {
@@ -103,27 +105,14 @@ pub fn refinement(
         bias: false,
         bn: Some(&bn),
     };
-    let segs = [
-        Segment {
-            cin: cr,
-            padded: cr,
-        },
-        Segment {
-            cin: 5,
-            padded: extra_c,
-        },
-    ];
+    let segs = [Segment {
+        cin: cr + 5,
+        padded: g.shape(cat)[2],
+    }];
     let wf = convs::packed_conv(g, store, &conv, layer.shape, true, &segs, 1, || {
         convs::params(store, &layer)
     })?;
-    let gmap = conv::conv2d_cat(
-        g,
-        &[r.into(), extra.into()],
-        Some((h, w)),
-        &wf,
-        relu3,
-        &name,
-    )?;
+    let gmap = conv::conv2d(g, cat, &wf, relu3, &name)?;
 
     // The heads' first layers, stacked: weight3x3, weight5x5, weight7x7, convmask, convck.
     let cspn = format!("{PREFIX}.cspn");
