@@ -3,9 +3,10 @@
 //     D_j ← (1 − φ_j)·Σ_{|dy|,|dx| ≤ R_j} K_j[(dy + R_j)·k_j + dx + R_j]·D_j[y + dy, x + dx] + φ_j·raw
 // with taps outside the image skipped (zero padding, no renormalisation). The kernels of a pixel
 // are packed in one tensor: K_0 at 0, K_1 at KOFF1, K_2 at KOFF2 (KQ vec4s per pixel). The 7x7
-// window is unrolled and each tap loads the neighbour's three states once.
+// window is unrolled; each invocation computes PX consecutive pixels of a row, loading the row
+// segment their windows cover (PX + 2·RM states) once per window row.
 // INIT: state = (d0, d0, d0, 0). MIX: the step also writes Σ_j β_j·D_j (M after T/2 steps, L
-// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ.
+// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ, PX, SEG = PX + 2·RM.
 #import grid
 
 struct Params {
@@ -33,53 +34,81 @@ struct Params {
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = linear_group(wid, nwg) * 256u + lid.x;
+#ifdef INIT
     if (i >= p.h * p.w) {
         return;
     }
-#ifdef INIT
     let d = d0[i];
     next[i] = vec4<f32>(d, d, d, 0.0);
 #else
-    let py = i32(i / p.w);
-    let px = i32(i % p.w);
-    var kv: array<vec4<f32>, ${KQ}>;
+    if (i >= p.h * ((p.w + ${PX}u - 1u) / ${PX}u)) {
+        return;
+    }
+    let nxb = (p.w + ${PX}u - 1u) / ${PX}u;
+    let py = i32(i / nxb);
+    let x0 = i32((i % nxb) * ${PX}u);
+    let base = u32(py) * p.w;
+    // The PX pixels' kernels (a pixel past the row's end repeats the last one, never stored).
+#for P in 0..PX
+    let pix${P} = base + u32(min(x0 + ${P}i, i32(p.w) - 1i));
+    var kv${P}: array<vec4<f32>, ${KQ}>;
 #for Q in 0..KQ
-    kv[${Q}] = kern[i * ${KQ}u + ${Q}u];
+    kv${P}[${Q}] = kern[pix${P} * ${KQ}u + ${Q}u];
 #endfor
-    var acc = vec3<f32>(0.0);
+    var acc${P} = vec3<f32>(0.0);
+#endfor
 #for DY in 0..KW
     {
         let yy = py + ${DY}i - ${RM}i;
         let row_on = yy >= 0 && yy < i32(p.h);
         let row = u32(clamp(yy, 0i, i32(p.h) - 1i)) * p.w;
+        // The row segment the PX pixels' windows cover, loaded once.
+        var seg: array<vec4<f32>, ${SEG}>;
+#for S in 0..SEG
+        {
+            let xx = x0 + ${S}i - ${RM}i;
+            let on = row_on && xx >= 0 && xx < i32(p.w);
+            seg[${S}] = select(vec4<f32>(0.0), state[row + u32(clamp(xx, 0i, i32(p.w) - 1i))], on);
+        }
+#endfor
+#for P in 0..PX
 #for DX in 0..KW
         {
-            let xx = px + ${DX}i - ${RM}i;
-            let on = row_on && xx >= 0 && xx < i32(p.w);
-            let s = select(vec4<f32>(0.0), state[row + u32(clamp(xx, 0i, i32(p.w) - 1i))], on);
+            let s = seg[${P}u + ${DX}u];
             let dy = ${DY}i - ${RM}i;
             let dx = ${DX}i - ${RM}i;
             if (abs(dy) <= ${R0}i && abs(dx) <= ${R0}i) {
                 let t = clamp((dy + ${R0}i) * (2i * ${R0}i + 1i) + dx + ${R0}i, 0i, 4i * ${KQ}i - 1i);
-                acc.x += kv[t / 4i][t % 4i] * s.x;
+                acc${P}.x += kv${P}[t / 4i][t % 4i] * s.x;
             }
             if (abs(dy) <= ${R1}i && abs(dx) <= ${R1}i) {
                 let t = clamp(${KOFF1}i + (dy + ${R1}i) * (2i * ${R1}i + 1i) + dx + ${R1}i, 0i, 4i * ${KQ}i - 1i);
-                acc.y += kv[t / 4i][t % 4i] * s.y;
+                acc${P}.y += kv${P}[t / 4i][t % 4i] * s.y;
             }
             if (abs(dy) <= ${R2}i && abs(dx) <= ${R2}i) {
                 let t = clamp(${KOFF2}i + (dy + ${R2}i) * (2i * ${R2}i + 1i) + dx + ${R2}i, 0i, 4i * ${KQ}i - 1i);
-                acc.z += kv[t / 4i][t % 4i] * s.z;
+                acc${P}.z += kv${P}[t / 4i][t % 4i] * s.z;
             }
         }
 #endfor
+#endfor
     }
 #endfor
+#for P in 0..PX
+    if (x0 + ${P}i < i32(p.w)) {
+        store(pix${P}, acc${P});
+    }
+#endfor
+#endif
+}
+
+#ifndef INIT
+fn store(i: u32, acc: vec3<f32>) {
     let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
     let d = (1.0 - f) * acc + f * raw[i];
     next[i] = vec4<f32>(d, 0.0);
 #ifdef MIX
     mixed[i] = beta[i * 3u] * d.x + beta[i * 3u + 1u] * d.y + beta[i * 3u + 2u] * d.z;
 #endif
-#endif
 }
+#endif

@@ -23,6 +23,9 @@ fn affinity_key() -> KernelKey {
     KernelKey::new("affinity", Defines::new())
 }
 
+/// Pixels per invocation of the propagation steps.
+pub const PROPAGATE_PX: usize = 4;
+
 fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
     let r = ks.map(|k| k / 2);
     let rm = *r.iter().max().expect("three kernels");
@@ -36,6 +39,10 @@ fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
         .set("KOFF1", sq[0] as u32)
         .set("KOFF2", (sq[0] + sq[1]) as u32)
         .set("KQ", (sq.iter().sum::<usize>()).div_ceil(4) as u32);
+    if flag != Some("INIT") {
+        d.set("PX", PROPAGATE_PX as u32)
+            .set("SEG", (PROPAGATE_PX + 2 * rm) as u32);
+    }
     if let Some(f) = flag {
         d.flag(f);
     }
@@ -186,6 +193,7 @@ pub fn propagate(
     };
     let last = g.tensor(&format!("{label}.last"), &[h, w, 1], Layout::Hwc);
     let wg = grid(groups(n, 256));
+    let step_wg = grid(groups(h * w.div_ceil(PROPAGATE_PX), 256));
     let params = [h as u32, w as u32, 0, 0];
     let mut ds = vec![Dispatch::new(propagate_key(ks, Some("INIT")), wg)
         .params_u32(&params)
@@ -199,7 +207,7 @@ pub fn propagate(
         } else {
             None
         };
-        let mut d = Dispatch::new(propagate_key(ks, out_mix.map(|_| "MIX")), wg)
+        let mut d = Dispatch::new(propagate_key(ks, out_mix.map(|_| "MIX")), step_wg)
             .params_u32(&params)
             .read(1, states[(t - 1) % 2])
             .read(2, inp.kernels.tensor)
