@@ -2,9 +2,13 @@
 //! tests (and of nothing else: they are not a fast path).
 
 pub mod attention;
+pub mod conv;
+pub mod cspn;
+pub mod fusion;
 pub mod gemm;
 pub mod layernorm;
 pub mod prepare_input;
+pub mod resize;
 pub mod space_to_depth;
 
 /// Exact GELU, `0.5·x·(1 + erf(x/√2))`, in f64.

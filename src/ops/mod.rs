@@ -3,10 +3,16 @@
 //! tensor it writes; each family lists its shader variants for validation.
 
 pub mod attention;
+pub mod conv;
+pub mod cspn;
+pub mod depthwise;
 pub mod elementwise;
+pub mod fusion_gate;
 pub mod gemm;
 pub mod layernorm;
+pub mod pixel;
 pub mod prepare_input;
+pub mod resize;
 pub mod space_to_depth;
 pub mod texture_io;
 
@@ -26,5 +32,10 @@ pub fn all_variants() -> Vec<KernelKey> {
     v.extend(space_to_depth::variants());
     v.extend(prepare_input::variants());
     v.extend(texture_io::variants());
+    v.extend(resize::variants());
+    v.extend(depthwise::variants());
+    v.extend(fusion_gate::variants());
+    v.extend(pixel::variants());
+    v.extend(cspn::variants());
     v
 }

@@ -9,11 +9,17 @@ macro_rules! table {
 /// Kernels: one file per kernel family and profile.
 #[rustfmt::skip]
 const SHADERS: &[(&str, &str)] = table![
+    "affinity",
+    "depthwise",
     "elementwise",
+    "fusion_gate",
     "gemm_cpu",
     "gemm_gpu",
     "layernorm",
+    "pixel",
     "prepare_input",
+    "propagate",
+    "resize",
     "space_to_depth",
     "texture_io",
     "window_attention",
@@ -25,6 +31,7 @@ const SNIPPETS: &[(&str, &str)] = table![
     "shared/epilogue",
     "shared/gelu",
     "shared/grid",
+    "shared/im2col",
 ];
 
 /// Names of every kernel source.

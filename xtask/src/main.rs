@@ -4,10 +4,13 @@
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
 //! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
 //!   branch against the GEMM ceiling of the same run.
+//! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick]`: implicit-GEMM conv
+//!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 
 mod bench_backbone;
+mod bench_conv;
 mod bench_gemm;
 mod parity;
 
@@ -22,12 +25,14 @@ fn main() {
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
+            Some("conv") => bench_conv::run(&args[2..]),
             other => Err(format!(
-                "unknown benchmark {other:?}; available: gemm, backbone"
+                "unknown benchmark {other:?}; available: gemm, backbone, conv"
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm [--profile cpu|gpu|both] [--min-seconds S]".to_string(),
+            "usage: cargo xtask bench gemm|conv [--profile cpu|gpu|both] [--min-seconds S]"
+                .to_string(),
         ),
     };
     if let Err(e) = result {
