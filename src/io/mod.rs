@@ -1,3 +1,9 @@
-//! Input and output: tensor layouts (and, later, images, depth maps and point clouds).
+//! Input and output: depth maps, RGB images, resizes, previews, point clouds, intrinsics,
+//! atomic file writing, and tensor layouts.
+//!
+//! Every reader returns a one-line [`crate::Error::File`] naming the file and the problem;
+//! every writer goes through [`atomic::write_atomic`] (no partial files, never an input
+//! overwritten).
 
+pub mod atomic;
 pub mod layout;
