@@ -6,4 +6,9 @@
 //! overwritten).
 
 pub mod atomic;
+pub mod depth;
+pub mod exr;
 pub mod layout;
+pub mod npy;
+
+pub use depth::{read_depth, read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
