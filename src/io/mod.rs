@@ -8,7 +8,9 @@
 pub mod atomic;
 pub mod depth;
 pub mod exr;
+pub mod image;
 pub mod layout;
 pub mod npy;
 
 pub use depth::{read_depth, read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
+pub use image::{read_rgb, RgbImage};

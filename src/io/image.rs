@@ -1,0 +1,253 @@
+//! RGB images: 8-bit PNG and JPEG files into interleaved RGB bytes, and 8-bit PNG writing.
+//!
+//! | stored | read as |
+//! |---|---|
+//! | 8-bit RGB | as is |
+//! | 8-bit RGBA | alpha dropped (not composited: the colour channels are kept as stored) |
+//! | 8-bit grayscale (+alpha) | the gray value replicated to R, G and B (alpha dropped), as PIL's `convert('RGB')` does in SwinDRNet's loader |
+//! | 16-bit or float PNG | refused: the network's input is `uint8/255` (architecture §2) and a silent 16→8-bit conversion would hide a wrong file, such as a depth map passed as the colour image |
+//!
+//! ```
+//! use dcirnet::io::image::{read_rgb, write_rgb_png, RgbImage};
+//!
+//! let dir = tempfile::tempdir().unwrap();
+//! let path = dir.path().join("c.png");
+//! let img = RgbImage::new(2, 1, vec![255, 0, 0, 0, 0, 255]).unwrap();
+//! write_rgb_png(&path, &img, &[]).unwrap();
+//! assert_eq!(read_rgb(&path).unwrap(), img);
+//! ```
+
+use crate::error::{Error, Result};
+use crate::io::atomic::write_atomic;
+use crate::io::depth::{describe_color, sniff_format, FileFormat};
+use crate::io::npy::io_reason;
+use std::path::Path;
+
+/// An 8-bit RGB image, interleaved and row-major: pixel `(x, y)` is
+/// `data[3·(y·width + x) ..][..3]`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RgbImage {
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// `3·width·height` bytes, R, G, B.
+    pub data: Vec<u8>,
+}
+
+impl RgbImage {
+    /// An image from its bytes; errors when the length is not `3·width·height` or it is empty.
+    pub fn new(width: u32, height: u32, data: Vec<u8>) -> Result<Self> {
+        if width == 0 || height == 0 {
+            return Err(Error::Shape(format!("empty image ({width}×{height})")));
+        }
+        if data.len() != 3 * width as usize * height as usize {
+            return Err(Error::Shape(format!(
+                "{} bytes for a {width}×{height} RGB image",
+                data.len()
+            )));
+        }
+        Ok(RgbImage {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// `(width, height)`.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// The pixel at column `x`, row `y`.
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        [self.data[i], self.data[i + 1], self.data[i + 2]]
+    }
+}
+
+/// Reads an 8-bit PNG or JPEG as RGB (see the module docs for the conversions). Errors name
+/// the file: missing, not PNG/JPEG, corrupt, 16-bit or float, empty.
+pub fn read_rgb(path: &Path) -> Result<RgbImage> {
+    let (format, format_name) = match sniff_format(path)? {
+        FileFormat::Png => (image::ImageFormat::Png, "PNG"),
+        FileFormat::Jpeg => (image::ImageFormat::Jpeg, "JPEG"),
+        FileFormat::Exr | FileFormat::Npy => {
+            return Err(Error::file(
+                path,
+                "not a PNG or JPEG image (an RGB image must be an 8-bit PNG or JPEG)",
+            ))
+        }
+    };
+    let mut reader =
+        image::ImageReader::open(path).map_err(|e| Error::file(path, io_reason(&e)))?;
+    reader.set_format(format);
+    let img = reader
+        .decode()
+        .map_err(|e| Error::file(path, format!("not a readable {format_name} file: {e}")))?;
+    let (w, h) = (img.width(), img.height());
+    if w == 0 || h == 0 {
+        return Err(Error::file(path, format!("empty image ({w}×{h})")));
+    }
+    use image::DynamicImage as D;
+    let data = match img {
+        D::ImageRgb8(b) => b.into_raw(),
+        D::ImageRgba8(b) => b
+            .into_raw()
+            .chunks_exact(4)
+            .flat_map(|p| [p[0], p[1], p[2]])
+            .collect(),
+        D::ImageLuma8(b) => b.into_raw().into_iter().flat_map(|v| [v, v, v]).collect(),
+        D::ImageLumaA8(b) => b
+            .into_raw()
+            .chunks_exact(2)
+            .flat_map(|p| [p[0], p[0], p[0]])
+            .collect(),
+        other => {
+            return Err(Error::file(
+                path,
+                format!(
+                    "{} image; the RGB input must be 8 bits per channel",
+                    describe_color(other.color())
+                ),
+            ))
+        }
+    };
+    Ok(RgbImage {
+        width: w,
+        height: h,
+        data,
+    })
+}
+
+/// Reads a single-channel (label or mask) PNG, 8- or 16-bit, as `(width, height, values)`.
+/// Colour, palette and alpha PNGs are refused: a mask's values are labels, and a conversion to
+/// gray would change them.
+pub fn read_gray_png(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
+    let img = crate::io::depth::decode_png(path)?;
+    let (w, h) = (img.width(), img.height());
+    if w == 0 || h == 0 {
+        return Err(Error::file(path, format!("empty image ({w}×{h})")));
+    }
+    use image::DynamicImage as D;
+    match img {
+        D::ImageLuma8(b) => Ok((w, h, b.into_raw().into_iter().map(u16::from).collect())),
+        D::ImageLuma16(b) => Ok((w, h, b.into_raw())),
+        other => Err(Error::file(
+            path,
+            format!(
+                "{} PNG; a mask must be a single-channel (grayscale) PNG",
+                describe_color(other.color())
+            ),
+        )),
+    }
+}
+
+/// Writes an 8-bit grayscale PNG atomically (masks, labels).
+pub fn write_gray_png(
+    path: &Path,
+    width: u32,
+    height: u32,
+    values: &[u8],
+    inputs: &[&Path],
+) -> Result<()> {
+    let buf = image::GrayImage::from_raw(width, height, values.to_vec()).ok_or_else(|| {
+        Error::Shape(format!(
+            "{} values for a {width}×{height} image",
+            values.len()
+        ))
+    })?;
+    write_atomic(path, inputs, |w| {
+        buf.write_to(w, image::ImageFormat::Png)
+            .map_err(|e| std::io::Error::other(e.to_string()).into())
+    })
+}
+
+/// Writes an 8-bit RGB PNG atomically, refusing to replace any of `inputs`.
+pub fn write_rgb_png(path: &Path, img: &RgbImage, inputs: &[&Path]) -> Result<()> {
+    let buf =
+        image::RgbImage::from_raw(img.width, img.height, img.data.clone()).ok_or_else(|| {
+            Error::Shape(format!(
+                "{} bytes for a {}×{} RGB image",
+                img.data.len(),
+                img.width,
+                img.height
+            ))
+        })?;
+    write_atomic(path, inputs, |w| {
+        buf.write_to(w, image::ImageFormat::Png)
+            .map_err(|e| std::io::Error::other(e.to_string()).into())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn conversions() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("rgba.png");
+        image::RgbaImage::from_raw(2, 1, vec![10, 20, 30, 0, 40, 50, 60, 255])
+            .unwrap()
+            .save(&p)
+            .unwrap();
+        assert_eq!(read_rgb(&p).unwrap().data, [10, 20, 30, 40, 50, 60]);
+        let p = dir.path().join("gray.png");
+        image::GrayImage::from_raw(2, 1, vec![7, 200])
+            .unwrap()
+            .save(&p)
+            .unwrap();
+        let img = read_rgb(&p).unwrap();
+        assert_eq!(img.data, [7, 7, 7, 200, 200, 200]);
+        assert_eq!(img.pixel(1, 0), [200, 200, 200]);
+        let p = dir.path().join("graya.png");
+        image::GrayAlphaImage::from_raw(1, 1, vec![9, 0])
+            .unwrap()
+            .save(&p)
+            .unwrap();
+        assert_eq!(read_rgb(&p).unwrap().data, [9, 9, 9]);
+    }
+
+    #[test]
+    fn jpeg_reads() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("c.jpg");
+        // A flat colour survives JPEG almost exactly.
+        image::RgbImage::from_pixel(16, 8, image::Rgb([200, 100, 50]))
+            .save(&p)
+            .unwrap();
+        let img = read_rgb(&p).unwrap();
+        assert_eq!(img.size(), (16, 8));
+        for c in img.data.chunks_exact(3) {
+            assert!(
+                (c[0] as i32 - 200).abs() <= 3 && (c[1] as i32 - 100).abs() <= 3,
+                "{c:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn refusals() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("deep.png");
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(1, 1, vec![1000u16])
+            .unwrap()
+            .save(&p)
+            .unwrap();
+        let e = read_rgb(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("deep.png: 16-bit grayscale image; the RGB input must be 8 bits"),
+            "{e}"
+        );
+        let p = dir.path().join("depth.exr");
+        crate::io::exr::write_exr(&p, 1, 1, &[("Z", &[1.0])], &[]).unwrap();
+        let e = read_rgb(&p).unwrap_err().to_string();
+        assert!(e.contains("depth.exr: not a PNG or JPEG"), "{e}");
+        let p = dir.path().join("broken.jpg");
+        std::fs::write(&p, [0xff, 0xd8, 0xff, 0xe0, 0, 0]).unwrap();
+        let e = read_rgb(&p).unwrap_err().to_string();
+        assert!(e.contains("broken.jpg: not a readable JPEG file"), "{e}");
+        assert!(!e.contains('\n'));
+    }
+}
