@@ -11,6 +11,7 @@ pub mod exr;
 pub mod image;
 pub mod layout;
 pub mod npy;
+pub mod resize;
 
 pub use depth::{read_depth, read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
 pub use image::{read_rgb, RgbImage};
