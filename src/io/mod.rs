@@ -9,9 +9,13 @@ pub mod atomic;
 pub mod depth;
 pub mod exr;
 pub mod image;
+pub mod intrinsics;
 pub mod layout;
 pub mod npy;
+pub mod pointcloud;
+pub mod preview;
 pub mod resize;
 
 pub use depth::{read_depth, read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
 pub use image::{read_rgb, RgbImage};
+pub use intrinsics::Intrinsics;
