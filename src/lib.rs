@@ -7,11 +7,14 @@
 //! - [`context`]: adapter and device, the kernel profile, the pipeline cache;
 //! - [`shader`]: WGSL sources, snippets and variants (validated by naga);
 //! - [`graph`]: tensors, nodes, the memory plan and the recordable [`graph::PreparedGraph`];
-//! - [`ops`]: the kernels, one family per file; [`cpu`]: their CPU oracles.
+//! - [`ops`]: the kernels, one family per file; [`cpu`]: their CPU oracles;
+//! - [`io`]: depth maps, images, resizes, previews, point clouds, atomic writes;
+//! - [`eval`]: the DREDS and TransCG metrics and dataset readers.
 
 pub mod context;
 pub mod cpu;
 pub mod error;
+pub mod eval;
 pub mod graph;
 pub mod io;
 pub mod model;
