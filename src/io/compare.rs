@@ -1,0 +1,236 @@
+//! Comparing two depth maps pixel by pixel (`dcirnet compare`): maximum and mean absolute
+//! error, pixels over a tolerance, PSNR, and an error heatmap.
+//!
+//! Per pixel, with `a` from the first (reference) map and `b` from the second:
+//! - both finite: the error is `|a − b|`;
+//! - both NaN, or the same infinity: equal (error 0);
+//! - otherwise (finite in one map only, or opposite infinities): a **validity mismatch**, which
+//!   counts as over the tolerance and is left out of the max/mean/PSNR figures.
+//!
+//! PSNR is `10·log10(peak² / MSE)` over the comparable pixels, with `peak` the largest finite
+//! `|a|` of the reference map (`inf` when the maps are equal).
+//!
+//! ```
+//! use dcirnet::io::compare::compare_depth;
+//! use dcirnet::io::DepthMap;
+//!
+//! let a = DepthMap::new(2, 1, vec![1.0, 2.0]).unwrap();
+//! let b = DepthMap::new(2, 1, vec![1.0, 2.5]).unwrap();
+//! let c = compare_depth(&a, &b, 0.1).unwrap();
+//! assert_eq!((c.max_abs, c.mean_abs, c.over_tolerance), (0.5, 0.25, 1));
+//! assert!(!c.within_tolerance());
+//! ```
+
+use crate::error::{Error, Result};
+use crate::io::depth::{read_depth_with, DepthMap, DepthReadOptions};
+use crate::io::image::write_rgb_png;
+use crate::io::preview::error_heatmap;
+use serde::Serialize;
+use std::path::Path;
+
+/// The result of [`compare_depth`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Columns of both maps.
+    pub width: u32,
+    /// Rows of both maps.
+    pub height: u32,
+    /// The tolerance, metres.
+    pub tolerance: f64,
+    /// Largest absolute error over the comparable pixels, metres.
+    pub max_abs: f64,
+    /// Mean absolute error over the comparable pixels, metres.
+    pub mean_abs: f64,
+    /// Pixels whose error exceeds the tolerance, validity mismatches included.
+    pub over_tolerance: usize,
+    /// Pixels finite in one map and not in the other.
+    pub mismatched: usize,
+    /// Peak signal-to-noise ratio, dB (`inf` for equal maps).
+    pub psnr: f64,
+    /// The PSNR's peak: the largest finite `|a|`, metres.
+    pub peak: f64,
+    /// Per-pixel absolute error (`inf` at validity mismatches), row-major.
+    #[serde(skip)]
+    pub errors: Vec<f32>,
+}
+
+impl Comparison {
+    /// Whether no pixel is over the tolerance.
+    pub fn within_tolerance(&self) -> bool {
+        self.over_tolerance == 0
+    }
+
+    /// All pixels.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+}
+
+/// Compares `b` against the reference `a` (same size required) with tolerance `tol` metres.
+pub fn compare_depth(a: &DepthMap, b: &DepthMap, tol: f64) -> Result<Comparison> {
+    if !(tol.is_finite() && tol >= 0.0) {
+        return Err(Error::Shape(format!(
+            "tolerance must be a finite number ≥ 0, got {tol}"
+        )));
+    }
+    if a.size() != b.size() {
+        return Err(Error::Shape(format!(
+            "the depth maps differ in size: {}×{} vs {}×{}",
+            a.width, a.height, b.width, b.height
+        )));
+    }
+    let mut errors = Vec::with_capacity(a.metres.len());
+    let (mut max_abs, mut sum, mut sum_sq, mut n) = (0.0f64, 0.0f64, 0.0f64, 0usize);
+    let (mut over, mut mismatched) = (0usize, 0usize);
+    let mut peak = 0.0f64;
+    for (&x, &y) in a.metres.iter().zip(&b.metres) {
+        if x.is_finite() {
+            peak = peak.max((x as f64).abs());
+        }
+        let e = if x.is_finite() && y.is_finite() {
+            (x as f64 - y as f64).abs()
+        } else if (x.is_nan() && y.is_nan()) || (x.is_infinite() && x == y) {
+            0.0
+        } else {
+            mismatched += 1;
+            over += 1;
+            errors.push(f32::INFINITY);
+            continue;
+        };
+        errors.push(e as f32);
+        max_abs = max_abs.max(e);
+        sum += e;
+        sum_sq += e * e;
+        n += 1;
+        if e > tol {
+            over += 1;
+        }
+    }
+    let mean_abs = if n > 0 { sum / n as f64 } else { 0.0 };
+    let mse = if n > 0 { sum_sq / n as f64 } else { 0.0 };
+    let psnr = if mse == 0.0 {
+        f64::INFINITY
+    } else {
+        10.0 * (peak * peak / mse).log10()
+    };
+    Ok(Comparison {
+        width: a.width,
+        height: a.height,
+        tolerance: tol,
+        max_abs,
+        mean_abs,
+        over_tolerance: over,
+        mismatched,
+        psnr,
+        peak,
+        errors,
+    })
+}
+
+/// Reads two depth files and compares them ([`compare_depth`]); a size mismatch is an error
+/// naming both files.
+pub fn compare_files(a: &Path, b: &Path, read: &DepthReadOptions, tol: f64) -> Result<Comparison> {
+    let da = read_depth_with(a, read)?;
+    let db = read_depth_with(b, read)?;
+    if da.size() != db.size() {
+        return Err(Error::file(
+            b,
+            format!(
+                "{}×{} depth map, but {} is {}×{}; compare needs equal sizes",
+                db.width,
+                db.height,
+                a.display(),
+                da.width,
+                da.height
+            ),
+        ));
+    }
+    compare_depth(&da, &db, tol)
+}
+
+/// Writes the comparison's error heatmap as a PNG (Turbo over `[0, max(tolerance, max
+/// error)]`, validity mismatches white), atomically, refusing to replace any of `inputs`.
+pub fn write_heatmap(path: &Path, c: &Comparison, inputs: &[&Path]) -> Result<()> {
+    let top = c.max_abs.max(c.tolerance);
+    let top = if top > 0.0 { top as f32 } else { 1.0 };
+    write_rgb_png(
+        path,
+        &error_heatmap(&c.errors, c.width, c.height, top),
+        inputs,
+    )
+}
+
+impl std::fmt::Display for Comparison {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let pct = |k: usize| 100.0 * k as f64 / self.pixels().max(1) as f64;
+        writeln!(
+            f,
+            "size: {}×{} ({} pixels)",
+            self.width,
+            self.height,
+            self.pixels()
+        )?;
+        writeln!(f, "max abs error: {:.6e} m", self.max_abs)?;
+        writeln!(f, "mean abs error: {:.6e} m", self.mean_abs)?;
+        writeln!(
+            f,
+            "over tolerance {} m: {} pixels ({:.4}%)",
+            self.tolerance,
+            self.over_tolerance,
+            pct(self.over_tolerance)
+        )?;
+        writeln!(
+            f,
+            "validity mismatches (finite in one map only): {}",
+            self.mismatched
+        )?;
+        if self.psnr.is_infinite() {
+            writeln!(f, "PSNR: inf dB (identical)")?;
+        } else {
+            writeln!(f, "PSNR: {:.2} dB (peak {:.4} m)", self.psnr, self.peak)?;
+        }
+        write!(
+            f,
+            "{}",
+            if self.within_tolerance() {
+                "result: within tolerance"
+            } else {
+                "result: OVER tolerance"
+            }
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn by_hand() {
+        // Errors 0, 0.5, 0 (both NaN), mismatch (NaN vs 1): max 0.5, mean 0.5/3,
+        // MSE 0.25/3, peak 2 → PSNR 10·log10(4·3/0.25) = 10·log10(48).
+        let a = DepthMap::new(4, 1, vec![1.0, 2.0, f32::NAN, f32::NAN]).unwrap();
+        let b = DepthMap::new(4, 1, vec![1.0, 1.5, f32::NAN, 1.0]).unwrap();
+        let c = compare_depth(&a, &b, 0.1).unwrap();
+        assert_eq!(c.max_abs, 0.5);
+        assert!((c.mean_abs - 0.5 / 3.0).abs() < 1e-12);
+        assert_eq!((c.over_tolerance, c.mismatched), (2, 1));
+        assert!((c.psnr - 10.0 * 48f64.log10()).abs() < 1e-9);
+        assert_eq!(c.errors[3], f32::INFINITY);
+        assert!(!c.within_tolerance());
+        assert!(compare_depth(&a, &b, 0.6).unwrap().over_tolerance == 1);
+    }
+
+    #[test]
+    fn identical_and_errors() {
+        let a = DepthMap::new(2, 1, vec![0.0, f32::INFINITY]).unwrap();
+        let c = compare_depth(&a, &a, 0.0).unwrap();
+        assert!(c.within_tolerance() && c.psnr.is_infinite());
+        assert!(c.to_string().ends_with("result: within tolerance"));
+        let b = DepthMap::zeros(1, 2);
+        let e = compare_depth(&a, &b, 0.0).unwrap_err().to_string();
+        assert!(e.contains("differ in size: 2×1 vs 1×2"), "{e}");
+        assert!(compare_depth(&a, &a, -1.0).is_err());
+        assert!(compare_depth(&a, &a, f64::NAN).is_err());
+    }
+}
