@@ -184,9 +184,11 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("a.bin");
         write_atomic(&p, &[], |w| Ok(w.write_all(b"x")?)).unwrap();
-        // 0666 less the umask: readable by the group at least under the usual umasks.
-        let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
-        assert_ne!(mode, 0o600, "mode {mode:o}");
+        // The mode a plain File::create gets (0666 less the umask), not tempfile's 0600.
+        let reference = dir.path().join("plain.bin");
+        std::fs::File::create(&reference).unwrap();
+        let mode = |q: &Path| std::fs::metadata(q).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&p), mode(&reference), "{:o}", mode(&p));
     }
 
     #[test]
