@@ -3,8 +3,12 @@
 
 pub mod backbone;
 pub mod config;
+pub mod convs;
+pub mod decoder;
+pub mod fusion;
 pub mod input;
 pub mod layers;
+pub mod refinement;
 pub mod schema;
 pub mod weights;
 
