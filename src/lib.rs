@@ -11,6 +11,7 @@
 //! - [`io`]: depth maps, images, resizes, previews, point clouds, atomic writes;
 //! - [`eval`]: the DREDS and TransCG metrics and dataset readers.
 
+pub mod completer;
 pub mod context;
 pub mod cpu;
 pub mod error;
@@ -21,6 +22,8 @@ pub mod model;
 pub mod ops;
 pub mod shader;
 
+pub use completer::{CompleterOptions, Completion, DepthCompleter, FrameInput};
 pub use context::{ContextOptions, GpuContext, KernelProfile};
 pub use error::{Error, Result};
+pub use model::{DcirConfig, DcirNet};
 pub use wgpu;

@@ -4,6 +4,7 @@
 pub mod backbone;
 pub mod config;
 pub mod convs;
+pub mod dcirnet;
 pub mod decoder;
 pub mod fusion;
 pub mod input;
@@ -13,4 +14,5 @@ pub mod schema;
 pub mod weights;
 
 pub use config::{DcirConfig, FusionGate, FusionMode};
+pub use dcirnet::{DcirNet, NetTensors};
 pub use weights::WeightStore;

@@ -1,0 +1,349 @@
+//! [`DepthCompleter`]: DCIRNet prepared for one camera-frame size on one device. It records the
+//! whole inference into a host's command encoder (embedding in a wgpu renderer) or runs it and
+//! waits (command line, tests). Both paths share every kernel, so they agree bit for bit.
+
+use crate::context::{GpuContext, KernelProfile};
+use crate::error::{Error, Result};
+use crate::graph::{Graph, Layout, PreparedGraph, TensorId};
+use crate::model::input::DepthRange;
+use crate::model::DcirNet;
+use crate::ops::prepare_input::prepare_input;
+use crate::ops::resize::resize;
+use crate::ops::texture_io::{self, TextureIo};
+
+/// How to prepare a [`DepthCompleter`].
+#[derive(Clone, Debug)]
+pub struct CompleterOptions {
+    /// Camera-frame size (height, width): the size of the inputs and of the output.
+    pub frame: (usize, usize),
+    /// The size the network runs at (height, width); the frame is resampled to it (nearest) and
+    /// the result back (bilinear). `None`: the frame size.
+    pub net_size: Option<(usize, usize)>,
+    /// Raw depths outside this range are treated as missing.
+    pub depth_range: DepthRange,
+    /// Also read back α, β and φ (network size), for debugging.
+    pub debug_outputs: bool,
+    /// Force a kernel profile (default: the context's).
+    pub profile: Option<KernelProfile>,
+}
+
+impl CompleterOptions {
+    /// Defaults for a frame of `height × width`.
+    pub fn new(height: usize, width: usize) -> Self {
+        CompleterOptions {
+            frame: (height, width),
+            net_size: None,
+            depth_range: DepthRange::ANY,
+            debug_outputs: false,
+            profile: None,
+        }
+    }
+}
+
+/// What a run returns: frame-size maps, row-major, metres.
+#[derive(Clone, Debug)]
+pub struct Completion {
+    /// The completed (refined) depth D_ref, resized to the frame.
+    pub depth: Vec<f32>,
+    /// The coarse depth D0, resized to the frame.
+    pub coarse: Vec<f32>,
+    /// α, β, φ at the network size (`[H·W·3]` each), when asked for.
+    pub debug: Option<[Vec<f32>; 3]>,
+}
+
+/// The inputs of one frame, for [`DepthCompleter::encode`].
+pub enum FrameInput<'a> {
+    /// RGB as an `Rgba8Unorm` or `Rgba8UnormSrgb` texture view (set `srgb` for the latter) and
+    /// raw depth as an `R32Float` view, both of the frame size and with `TEXTURE_BINDING` usage.
+    Textures {
+        rgb: &'a wgpu::TextureView,
+        srgb: bool,
+        depth: &'a wgpu::TextureView,
+    },
+    /// The inputs were already written with [`DepthCompleter::write_inputs`] (or the host copied
+    /// into [`DepthCompleter::input_buffers`]).
+    Buffers,
+}
+
+/// DCIRNet ready to run on frames of one size.
+///
+/// ```no_run
+/// # fn main() -> dcirnet::Result<()> {
+/// use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};
+/// let ctx = GpuContext::new()?;
+/// let net = DcirNet::open(std::path::Path::new("assets/dcirnet-tiny.safetensors"))?;
+/// let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::new(240, 320))?;
+/// let rgb = vec![128u8; 240 * 320 * 3];
+/// let depth = vec![0.8f32; 240 * 320];
+/// let out = completer.complete(&rgb, &depth)?;
+/// assert_eq!(out.depth.len(), 240 * 320);
+/// # Ok(()) }
+/// ```
+pub struct DepthCompleter {
+    ctx: GpuContext,
+    graph: PreparedGraph,
+    rgb255: TensorId,
+    depth_in: TensorId,
+    depth_out: TensorId,
+    coarse_out: TensorId,
+    debug: Option<[TensorId; 3]>,
+    options: CompleterOptions,
+    textures: TextureIo,
+}
+
+impl DepthCompleter {
+    /// Features a host device must have: none beyond WebGPU's.
+    pub fn required_features() -> wgpu::Features {
+        wgpu::Features::empty()
+    }
+
+    /// Limits a host device must have: WebGPU's defaults (128 MiB storage bindings, 256 MiB
+    /// buffers, 8 storage buffers per stage). Large frames need larger bindings: a tensor past the
+    /// device's limit is refused with its name when the completer is prepared.
+    pub fn required_limits() -> wgpu::Limits {
+        wgpu::Limits::default()
+    }
+
+    /// Usages of the output texture that [`DepthCompleter::encode`] writes: storage (written by
+    /// the completer), sampling and copies (what a renderer does with it).
+    pub fn output_usages() -> wgpu::TextureUsages {
+        wgpu::TextureUsages::STORAGE_BINDING
+            | wgpu::TextureUsages::TEXTURE_BINDING
+            | wgpu::TextureUsages::COPY_SRC
+    }
+
+    /// Checks that `device` has what dcirnet needs.
+    pub fn check_device(device: &wgpu::Device) -> Result<()> {
+        let have = device.limits();
+        let need = Self::required_limits();
+        let mut missing = Vec::new();
+        if have.max_storage_buffer_binding_size < need.max_storage_buffer_binding_size {
+            missing.push(format!(
+                "max_storage_buffer_binding_size {} < {}",
+                have.max_storage_buffer_binding_size, need.max_storage_buffer_binding_size
+            ));
+        }
+        if have.max_storage_buffers_per_shader_stage < need.max_storage_buffers_per_shader_stage {
+            missing.push(format!(
+                "max_storage_buffers_per_shader_stage {} < {}",
+                have.max_storage_buffers_per_shader_stage,
+                need.max_storage_buffers_per_shader_stage
+            ));
+        }
+        if have.max_compute_invocations_per_workgroup < 256
+            || have.max_compute_workgroup_size_x < 256
+        {
+            missing.push("256 invocations per workgroup".into());
+        }
+        if have.max_compute_workgroup_storage_size < need.max_compute_workgroup_storage_size {
+            missing.push(format!(
+                "max_compute_workgroup_storage_size {} < {}",
+                have.max_compute_workgroup_storage_size, need.max_compute_workgroup_storage_size
+            ));
+        }
+        if missing.is_empty() {
+            Ok(())
+        } else {
+            Err(Error::MissingCapability(missing.join("; ")))
+        }
+    }
+
+    /// Prepares `net` on a host's device and queue (both are cheap clones). `adapter` lets the
+    /// kernel profile follow the adapter type (CPU adapters get the register-blocked kernels).
+    pub fn from_device(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        adapter: Option<wgpu::AdapterInfo>,
+        net: &DcirNet,
+        options: &CompleterOptions,
+    ) -> Result<Self> {
+        Self::check_device(device)?;
+        let ctx = GpuContext::from_device(device.clone(), queue.clone(), adapter, options.profile);
+        Self::new(&ctx, net, options)
+    }
+
+    /// Prepares `net` on `ctx`: builds the graph, plans memory, uploads weights, creates every
+    /// pipeline and bind group.
+    pub fn new(ctx: &GpuContext, net: &DcirNet, options: &CompleterOptions) -> Result<Self> {
+        let ctx = match options.profile {
+            Some(p) if p != ctx.profile() => ctx.with_profile(p),
+            _ => ctx.clone(),
+        };
+        let (fh, fw) = options.frame;
+        let (h, w) = options.net_size.unwrap_or(options.frame);
+        if fh == 0 || fw == 0 || h == 0 || w == 0 {
+            return Err(Error::Shape(format!(
+                "frame {fh}x{fw} or network size {h}x{w} is empty"
+            )));
+        }
+        let mut g = Graph::new(ctx.profile());
+        g.set_stage("input");
+        let rgb255 = g.input("rgb", &[fh * fw, 3]);
+        let depth_in = g.input("depth_raw", &[fh * fw]);
+        let inputs = prepare_input(
+            &mut g,
+            rgb255,
+            depth_in,
+            (fh, fw),
+            (h, w),
+            options.depth_range,
+        )?;
+        g.reshape(inputs.rgb, &[h, w, 3], Layout::Hwc)?;
+        g.reshape(inputs.depth, &[h, w, 1], Layout::Hwc)?;
+        let t = net.build(&mut g, inputs.rgb, inputs.depth, (h, w))?;
+        g.set_stage("output");
+        let depth_out = resize(&mut g, t.d_ref, (fh, fw), None, "output.depth")?;
+        let coarse_out = resize(&mut g, t.d0, (fh, fw), None, "output.coarse")?;
+        g.mark_output(depth_out);
+        g.mark_output(coarse_out);
+        let debug = options.debug_outputs.then_some([t.alpha, t.beta, t.phi]);
+        for d in debug.iter().flatten() {
+            g.mark_output(*d);
+        }
+        let graph = PreparedGraph::new(&ctx, &g, "dcirnet")?;
+        let textures = TextureIo::new(&ctx, (fw as u32, fh as u32))?;
+        Ok(DepthCompleter {
+            ctx,
+            graph,
+            rgb255,
+            depth_in,
+            depth_out,
+            coarse_out,
+            debug,
+            options: options.clone(),
+            textures,
+        })
+    }
+
+    /// The prepared graph (memory plan, pipeline count, nodes for timing).
+    pub fn graph(&self) -> &PreparedGraph {
+        &self.graph
+    }
+
+    /// The context it runs on.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// The options it was prepared with.
+    pub fn options(&self) -> &CompleterOptions {
+        &self.options
+    }
+
+    /// The input buffers (RGB as 0..255 values in f32 `[H·W·3]`, raw depth in metres `[H·W]`),
+    /// as (buffer, offset, bytes), for hosts that fill them with their own copies.
+    pub fn input_buffers(&self) -> Result<[(&wgpu::Buffer, u64, u64); 2]> {
+        Ok([
+            self.graph.buffer_of(self.rgb255)?,
+            self.graph.buffer_of(self.depth_in)?,
+        ])
+    }
+
+    /// Queues writes of one frame: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`.
+    pub fn write_inputs(&self, rgb: &[u8], depth: &[f32]) -> Result<()> {
+        let (fh, fw) = self.options.frame;
+        if rgb.len() != fh * fw * 3 || depth.len() != fh * fw {
+            return Err(Error::Shape(format!(
+                "the completer was prepared for {fh}x{fw} frames; got {} RGB bytes and {} depths",
+                rgb.len(),
+                depth.len()
+            )));
+        }
+        let rgb: Vec<f32> = rgb.iter().map(|&v| v as f32).collect();
+        self.graph
+            .write_input(self.ctx.queue(), self.rgb255, &rgb)?;
+        self.graph
+            .write_input(self.ctx.queue(), self.depth_in, depth)
+    }
+
+    /// Records the whole inference into `encoder` and writes the completed depth into `output`
+    /// (an `R32Float` view of the frame size with [`DepthCompleter::output_usages`]). No submit,
+    /// no wait.
+    pub fn encode(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        input: FrameInput<'_>,
+        output: Option<&wgpu::TextureView>,
+    ) -> Result<()> {
+        let device = self.ctx.device();
+        if let FrameInput::Textures { rgb, srgb, depth } = input {
+            let [rgb_buf, depth_buf] = self.input_buffers()?;
+            self.textures
+                .encode_inputs(device, encoder, (rgb, srgb), depth, rgb_buf, depth_buf);
+        }
+        self.graph.encode(encoder);
+        if let Some(view) = output {
+            self.textures.encode_output(
+                device,
+                encoder,
+                self.graph.buffer_of(self.depth_out)?,
+                view,
+            );
+        }
+        Ok(())
+    }
+
+    /// A texture for [`DepthCompleter::encode`]'s output, of the frame size.
+    pub fn create_output_texture(&self, device: &wgpu::Device) -> wgpu::Texture {
+        let (h, w) = self.options.frame;
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("dcirnet/completed-depth"),
+            size: wgpu::Extent3d {
+                width: w as u32,
+                height: h as u32,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R32Float,
+            usage: Self::output_usages(),
+            view_formats: &[],
+        })
+    }
+
+    /// Whether `format` can be the RGB texture of [`FrameInput::Textures`].
+    pub fn rgb_format_supported(format: wgpu::TextureFormat) -> bool {
+        texture_io::rgb_format_supported(format)
+    }
+
+    /// Runs one frame and waits: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`.
+    pub fn complete(&self, rgb: &[u8], depth: &[f32]) -> Result<Completion> {
+        self.write_inputs(rgb, depth)?;
+        let encoder = self
+            .ctx
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("dcirnet"),
+            });
+        let mut encoder = encoder;
+        self.encode(&mut encoder, FrameInput::Buffers, None)?;
+        self.read_results(encoder)
+    }
+
+    /// Submits `encoder` (already holding this completer's work) and reads the results back.
+    pub fn read_results(&self, encoder: wgpu::CommandEncoder) -> Result<Completion> {
+        let mut wanted = vec![self.depth_out, self.coarse_out];
+        if let Some(d) = self.debug {
+            wanted.extend(d);
+        }
+        let mut got = self
+            .graph
+            .read_back(&self.ctx, encoder, &wanted)?
+            .into_iter();
+        let depth = got.next().unwrap_or_default();
+        let coarse = got.next().unwrap_or_default();
+        let debug = self.debug.map(|_| {
+            [
+                got.next().unwrap_or_default(),
+                got.next().unwrap_or_default(),
+                got.next().unwrap_or_default(),
+            ]
+        });
+        Ok(Completion {
+            depth,
+            coarse,
+            debug,
+        })
+    }
+}

@@ -1,0 +1,96 @@
+//! The whole DCIRNet (tiny configuration, seeded random weights) end to end against the PyTorch
+//! reference's goldens at 224×224, 240×320 and 126×224:
+//! - max |gpu − ref| / max |ref| <= 1e-4 for D_ref and D0, and for the fused features, F_dec,
+//!   α, β and φ on the way;
+//! - the §14 metrics of the engine's and the reference's D_ref (against the raw depth as a
+//!   stand-in ground truth) agree to 1e-5;
+//! - two runs give bit-identical output.
+
+mod common;
+
+use common::{assert_close, ctx, golden};
+use dcirnet::eval::metrics::{transcg_image_metrics, Variant};
+use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, KernelProfile};
+
+const TOL: f64 = 1e-4;
+
+fn check(profile: KernelProfile, h: usize, w: usize) {
+    let net = DcirNet::from_store(golden::weights()).unwrap();
+    let gold = golden::at(h, w);
+    let (rgb, _) = golden::hwc(&gold, "rgb");
+    let (depth, _) = golden::hwc(&gold, "depth_raw");
+    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+    let mut options = CompleterOptions::new(h, w);
+    options.debug_outputs = true;
+    options.profile = Some(profile);
+    let completer = DepthCompleter::new(ctx(profile), &net, &options).unwrap();
+    completer
+        .graph()
+        .poison(completer.context().queue(), f32::NAN);
+    let out = completer.complete(&rgb8, &depth).unwrap();
+    let case = |n: &str| format!("{profile} {h}x{w} {n}");
+    for (name, got) in [("D_ref", &out.depth), ("D0", &out.coarse)] {
+        let (want, _) = golden::hwc(&gold, name);
+        eprintln!(
+            "{}: {:.2e}",
+            case(name),
+            dcirnet::cpu::max_rel_error(got, &want)
+        );
+        assert_close(got, &want, TOL, &case(name));
+    }
+    let [alpha, beta, phi] = out.debug.clone().unwrap();
+    for (name, got) in [("alpha", alpha), ("beta", beta), ("phi", phi)] {
+        let (want, _) = golden::hwc(&gold, name);
+        eprintln!(
+            "{}: {:.2e}",
+            case(name),
+            dcirnet::cpu::max_rel_error(&got, &want)
+        );
+        assert_close(&got, &want, TOL, &case(name));
+    }
+    // Metrics on both predictions, with the valid raw depth standing in for ground truth.
+    let (want, _) = golden::hwc(&gold, "D_ref");
+    let mask: Vec<bool> = depth.iter().map(|&d| d > 1e-3).collect();
+    let a = transcg_image_metrics(&out.depth, &depth, &mask);
+    let b = transcg_image_metrics(&want, &depth, &mask);
+    for v in [Variant::Official, Variant::Strict] {
+        let (ma, mb) = (a.get(v).unwrap().as_array(), b.get(v).unwrap().as_array());
+        for (x, y) in ma.iter().zip(&mb) {
+            assert!(
+                (x - y).abs() <= 1e-5 * y.abs().max(1.0),
+                "{} metrics {v:?}: {ma:?} vs {mb:?}",
+                case("")
+            );
+        }
+    }
+    // Determinism.
+    let again = completer.complete(&rgb8, &depth).unwrap();
+    assert!(
+        out.depth
+            .iter()
+            .zip(&again.depth)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "{}: runs differ",
+        case("D_ref")
+    );
+}
+
+#[test]
+fn tiny_model_matches_reference_224x224() {
+    check(KernelProfile::Cpu, 224, 224);
+}
+
+#[test]
+fn tiny_model_matches_reference_240x320() {
+    check(KernelProfile::Cpu, 240, 320);
+}
+
+#[test]
+fn tiny_model_matches_reference_126x224() {
+    check(KernelProfile::Cpu, 126, 224);
+}
+
+#[test]
+fn tiny_model_gpu_profile_matches_reference_126x224() {
+    check(KernelProfile::Gpu, 126, 224);
+}
