@@ -48,18 +48,43 @@ fn check(profile: KernelProfile, h: usize, w: usize) {
         );
         assert_close(&got, &want, TOL, &case(name));
     }
-    // Metrics on both predictions, with the valid raw depth standing in for ground truth.
+    // Metrics on both predictions, with the valid raw depth standing in for ground truth. The
+    // error metrics agree to 1e-5 (relative). A δ value may differ only by pixels whose ratio lies
+    // within float32 noise (1e-5 relative) of the threshold, where a 1e-6 change flips the count.
     let (want, _) = golden::hwc(&gold, "D_ref");
     let mask: Vec<bool> = depth.iter().map(|&d| d > 1e-3).collect();
     let a = transcg_image_metrics(&out.depth, &depth, &mask);
     let b = transcg_image_metrics(&want, &depth, &mask);
     for v in [Variant::Official, Variant::Strict] {
         let (ma, mb) = (a.get(v).unwrap().as_array(), b.get(v).unwrap().as_array());
-        for (x, y) in ma.iter().zip(&mb) {
+        for (x, y) in ma[..3].iter().zip(&mb[..3]) {
             assert!(
-                (x - y).abs() <= 1e-5 * y.abs().max(1.0),
-                "{} metrics {v:?}: {ma:?} vs {mb:?}",
+                (x - y).abs() <= 1e-5 * y.abs(),
+                "{} error metrics {v:?}: {ma:?} vs {mb:?}",
                 case("")
+            );
+        }
+        let ratio = |p: f32, g: f32| (p / g).max(g / p);
+        for (i, thr) in [1.05f32, 1.10, 1.25].into_iter().enumerate() {
+            let mut flips = 0usize;
+            for k in (0..depth.len()).filter(|&k| mask[k]) {
+                let (ra, rb) = (ratio(out.depth[k], depth[k]), ratio(want[k], depth[k]));
+                if (ra < thr) != (rb < thr) {
+                    assert!(
+                        (rb - thr).abs() <= 1e-5 * thr,
+                        "{}: pixel {k} crosses δ{thr} by more than noise ({ra} vs {rb})",
+                        case("")
+                    );
+                    flips += 1;
+                }
+            }
+            let per_pixel = 100.0 / a.pixels as f64;
+            assert!(
+                (ma[3 + i] - mb[3 + i]).abs() <= flips as f64 * per_pixel + 1e-9,
+                "{} δ{thr} {v:?}: {} vs {} with {flips} boundary pixels",
+                case(""),
+                ma[3 + i],
+                mb[3 + i]
             );
         }
     }

@@ -1,10 +1,11 @@
-//! `cargo xtask parity`: the engine against the PyTorch reference in the same run, for any
+//! `cargo xtask parity`: the whole engine (every stage output, fused features, F_dec, D0, φ, β, α,
+//! D_ref) against the PyTorch reference in the same run, for any
 //! configuration (the paper's by default) at the protocol sizes. Needs the torch environment
 //! (`bash xtask/reference/setup-torch.sh`, or `DCIRNET_PYTHON` naming a Python with torch).
 
-use dcirnet::graph::{Graph, PreparedGraph};
+use dcirnet::graph::{Graph, PreparedGraph, TensorId};
 use dcirnet::io::layout::chw_to_hwc;
-use dcirnet::model::{backbone, WeightStore};
+use dcirnet::model::{DcirNet, WeightStore};
 use dcirnet::GpuContext;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -15,11 +16,19 @@ fn python() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(".venv-ref/bin/python"))
 }
 
-/// `parity [--config paper] [--sizes 224x224,240x320,126x224] [--out target/parity]`
+/// `parity [--config paper] [--sizes 224x224,240x320,126x224] [--out target/parity] [--reuse]`
+/// (`--reuse`: compare against reference outputs already written there)
 pub fn run(args: &[String]) -> Result<(), String> {
     let config = crate::flag(args, "--config").unwrap_or("paper");
     let sizes = crate::flag(args, "--sizes").unwrap_or("224x224,240x320,126x224");
     let out = PathBuf::from(crate::flag(args, "--out").unwrap_or("target/parity"));
+    let have_all = sizes
+        .split(',')
+        .all(|s| out.join(format!("{config}_{s}.safetensors")).exists());
+    if args.iter().any(|a| a == "--reuse") && have_all {
+        println!("reusing the reference outputs in {}", out.display());
+        return compare_all(config, sizes, &out);
+    }
     let py = python();
     let status = Command::new(&py)
         .args([
@@ -42,9 +51,12 @@ pub fn run(args: &[String]) -> Result<(), String> {
     if !status.success() {
         return Err(format!("the reference script failed ({status})"));
     }
-    let weights = WeightStore::open(&out.join(format!("{config}_weights.safetensors")))
+    compare_all(config, sizes, &out)
+}
+
+fn compare_all(config: &str, sizes: &str, out: &Path) -> Result<(), String> {
+    let net = DcirNet::open(&out.join(format!("{config}_weights.safetensors")))
         .map_err(|e| e.to_string())?;
-    let cfg = weights.config().map_err(|e| e.to_string())?;
     let ctx = GpuContext::new().map_err(|e| e.to_string())?;
     println!(
         "engine: {} / kernel profile {}",
@@ -57,10 +69,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
     );
     for size in sizes.split(',') {
         let (h, w) = crate::parse_size(size)?;
-        compare_backbone(
+        compare_model(
             &ctx,
-            &weights,
-            &cfg,
+            &net,
             &out.join(format!("{config}_{h}x{w}.safetensors")),
             (h, w),
         )?;
@@ -68,11 +79,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// Runs both branches and prints max |engine − ref| / max |ref| per stage output.
-fn compare_backbone(
+/// Runs the whole network and prints max |engine − ref| / max |ref| per named tensor.
+fn compare_model(
     ctx: &GpuContext,
-    weights: &WeightStore,
-    cfg: &dcirnet::model::DcirConfig,
+    net: &DcirNet,
     golden: &Path,
     (h, w): (usize, usize),
 ) -> Result<(), String> {
@@ -82,23 +92,31 @@ fn compare_backbone(
         Ok(chw_to_hwc(&data, shape[1]))
     };
     let mut g = Graph::new(ctx.profile());
-    let rgb = g.input("rgb", &[h * w, 3]);
-    let dep = g.input("depth_raw", &[h * w, 1]);
-    let fr = backbone::swin_branch(&mut g, weights, cfg, "backbone_rgb_branch", rgb, (h, w))
+    let rgb = g.input("rgb", &[h, w, 3]);
+    let dep = g.input("depth_raw", &[h, w, 1]);
+    let t = net
+        .build(&mut g, rgb, dep, (h, w))
         .map_err(|e| e.to_string())?;
-    let fd = backbone::swin_branch(&mut g, weights, cfg, "backbone_xyz_branch", dep, (h, w))
-        .map_err(|e| e.to_string())?;
-    let mut names = Vec::new();
-    let mut outs = Vec::new();
-    for (i, f) in fr.iter().enumerate() {
-        names.push(format!("F_rgb_{i}"));
-        outs.push(f.tensor);
+    let mut named: Vec<(String, TensorId)> = Vec::new();
+    for (i, (r, d)) in t.features.iter().enumerate() {
+        named.push((format!("F_rgb_{i}"), *r));
+        named.push((format!("F_dep_{i}"), *d));
     }
-    for (i, f) in fd.iter().enumerate() {
-        names.push(format!("F_dep_{i}"));
-        outs.push(f.tensor);
+    for (i, p) in t.fused.iter().enumerate() {
+        named.push((format!("P_{i}"), *p));
     }
-    outs.iter().for_each(|&t| g.mark_output(t));
+    for (n, x) in [
+        ("F_dec", t.f_dec),
+        ("D0", t.d0),
+        ("phi", t.phi),
+        ("beta", t.beta),
+        ("alpha", t.alpha),
+        ("D_ref", t.d_ref),
+    ] {
+        named.push((n.to_string(), x));
+    }
+    let outs: Vec<TensorId> = named.iter().map(|(_, t)| *t).collect();
+    outs.iter().for_each(|&x| g.mark_output(x));
     let p = PreparedGraph::new(ctx, &g, "parity").map_err(|e| e.to_string())?;
     let got = p
         .run(
@@ -107,15 +125,14 @@ fn compare_backbone(
             &outs,
         )
         .map_err(|e| e.to_string())?;
-    let meta_err = |n: &str| gold_meta(golden, n);
-    for (name, data) in names.iter().zip(&got) {
+    for ((name, _), data) in named.iter().zip(&got) {
         let err = dcirnet::cpu::max_rel_error(data, &get(name)?);
         println!(
             "{:>9} {:>10} {:>16.2e} {:>16}",
             format!("{h}x{w}"),
             name,
             err,
-            meta_err(name)
+            gold_meta(golden, name)
         );
     }
     Ok(())
