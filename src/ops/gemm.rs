@@ -11,7 +11,8 @@ use crate::error::{Error, Result};
 use crate::graph::{groups, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelKey};
 
-/// Rows of C per invocation of the CPU kernel (24 × 16 outputs: the block that measured best).
+/// Rows of C per invocation of the CPU kernel: 24 × 16 outputs, twice as fast as 16 × 16 on
+/// lavapipe although it takes twice as long to compile (PERF.md).
 pub const CPU_TM: usize = 24;
 /// Padding of B's row stride, so the CPU kernel's 16-wide column blocks stay in a row.
 pub const B_ALIGN: usize = 16;
