@@ -2,6 +2,7 @@
 // variance of the centred values (two passes, a fixed reduction order, so runs are bit-identical).
 // Default: one invocation per row (CPU adapters). COOPERATIVE: one 64-invocation workgroup per
 // row with a tree reduction in workgroup memory (GPUs). VEC4: rows read as vec4 (C % 4 == 0).
+// NOAFFINE: no γ and β (they are folded into the Linear that follows).
 #import grid
 
 struct Params {
@@ -13,16 +14,24 @@ struct Params {
 
 @group(0) @binding(0) var<uniform> p: Params;
 #ifdef VEC4
-@group(0) @binding(1) var<storage, read> x: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> gamma: array<vec4<f32>>;
-@group(0) @binding(3) var<storage, read> beta: array<vec4<f32>>;
-@group(0) @binding(5) var<storage, read_write> y: array<vec4<f32>>;
+alias V = vec4<f32>;
 #else
-@group(0) @binding(1) var<storage, read> x: array<f32>;
-@group(0) @binding(2) var<storage, read> gamma: array<f32>;
-@group(0) @binding(3) var<storage, read> beta: array<f32>;
-@group(0) @binding(5) var<storage, read_write> y: array<f32>;
+alias V = f32;
 #endif
+@group(0) @binding(1) var<storage, read> x: array<V>;
+@group(0) @binding(5) var<storage, read_write> y: array<V>;
+#ifndef NOAFFINE
+@group(0) @binding(2) var<storage, read> gamma: array<V>;
+@group(0) @binding(3) var<storage, read> beta: array<V>;
+#endif
+
+fn affine(v: V, i: u32) -> V {
+#ifdef NOAFFINE
+    return v;
+#else
+    return v * gamma[i] + beta[i];
+#endif
+}
 
 #ifdef VEC4
 fn hsum(v: vec4<f32>) -> f32 {
@@ -59,7 +68,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let rstd = 1.0 / sqrt(q / f32(p.c) + p.eps);
     for (var i = 0u; i < n; i++) {
-        y[base + i] = (x[base + i] - mean) * rstd * gamma[i] + beta[i];
+        y[base + i] = affine((x[base + i] - mean) * rstd, i);
     }
 }
 #else
@@ -106,7 +115,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let rstd = 1.0 / sqrt(workgroup_sum(q, t) / f32(p.c) + p.eps);
     for (var i = t; i < n; i += 64u) {
-        y[base + i] = (x[base + i] - mean) * rstd * gamma[i] + beta[i];
+        y[base + i] = affine((x[base + i] - mean) * rstd, i);
     }
 }
 #endif

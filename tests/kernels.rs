@@ -337,3 +337,32 @@ fn prepare_input_matches_reference() {
         assert_eq!(bits(&got[1]), bits(&want_dep), "depth {src:?} -> {dst:?}");
     }
 }
+
+#[test]
+fn normalize_without_affine_matches_reference_in_both_profiles() {
+    for profile in KernelProfile::ALL {
+        let mut r = rng(800 + profile as u64);
+        for (rows, c) in [
+            (size(&mut r, 1, 200), 4 * size(&mut r, 1, 100)),
+            (size(&mut r, 1, 100), 4 * size(&mut r, 1, 30) + 1),
+        ] {
+            let x: Vec<f32> = values(&mut r, rows * c, 2.0)
+                .iter()
+                .map(|v| v - 1.5)
+                .collect();
+            let mut g = Graph::new(profile);
+            let tx = g.input("x", &[rows, c]);
+            let out = layernorm::normalize(&mut g, tx, c, layernorm::EPS, "norm").unwrap();
+            g.mark_output(out);
+            let got = run(profile, &g, &[(tx, &x)], out);
+            let want =
+                cpu::layernorm::layer_norm(&x, &vec![1.0; c], &vec![0.0; c], c, layernorm::EPS);
+            assert_close(
+                &got,
+                &want,
+                TOL,
+                &format!("{profile} normalize rows={rows} c={c}"),
+            );
+        }
+    }
+}

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::attention::{window_attention, WindowGrid};
 use crate::ops::gemm::{linear, Epilogue};
-use crate::ops::layernorm::{layer_norm, EPS};
+use crate::ops::layernorm::{layer_norm, normalize, EPS};
 use crate::ops::space_to_depth::space_to_depth;
 
 /// A stage output F^i: tokens `[h·w, C]` in row-major grid order (channels last).
@@ -94,11 +94,12 @@ pub fn swin_branch(
         if i + 1 < cfg.num_stages() {
             let name = format!("{prefix}.layers.{i}.downsample");
             let merged = space_to_depth(g, x, (h, w), 2, &format!("{name}.gather"))?;
-            let norm = layers::layer_norm(g, store, &format!("{name}.norm"), 4 * c)?;
-            let merged = layer_norm(g, merged, &norm, EPS, &format!("{name}.norm"))?;
-            let reduction = layers::linear(
+            // The merge LayerNorm's affine is folded into the reduction (which gains a bias).
+            let merged = normalize(g, merged, 4 * c, EPS, &format!("{name}.norm"))?;
+            let reduction = layers::norm_linear(
                 g,
                 store,
+                &format!("{name}.norm"),
                 &format!("{name}.reduction"),
                 2 * c,
                 4 * c,
@@ -187,13 +188,14 @@ fn swin_block(
     heads: usize,
 ) -> Result<TensorId> {
     let head_dim = c / heads;
-    let norm1 = layers::layer_norm(g, store, &format!("{name}.norm1"), c)?;
-    let y = layer_norm(g, x, &norm1, EPS, &format!("{name}.norm1"))?;
-    // q is scaled by head_dim^-0.5 inside the qkv weights (the first C outputs).
+    // norm1's affine is folded into qkv, norm2's into fc1; q is scaled by head_dim^-0.5 inside
+    // the qkv weights (the first C outputs).
+    let y = normalize(g, x, c, EPS, &format!("{name}.norm1"))?;
     let scale = (head_dim as f32).powf(-0.5);
-    let qkv_w = layers::linear(
+    let qkv_w = layers::norm_linear(
         g,
         store,
+        &format!("{name}.norm1"),
         &format!("{name}.attn.qkv"),
         3 * c,
         c,
@@ -215,7 +217,10 @@ fn swin_block(
         crate::graph::Layout::RowMajor,
         table,
     )?;
-    let bias = qkv_w.bias.expect("qkv has a bias");
+    // Padded tokens are zero *after* norm1, so their k and v are qkv's own bias (not the folded one).
+    let bias_name = format!("{name}.attn.qkv.bias");
+    let bias = store.packed(&bias_name, || store.get(&bias_name, &[3 * c]))?;
+    let bias = g.weight_shared(&bias_name, &[3 * c], crate::graph::Layout::RowMajor, bias)?;
     let attn = window_attention(g, qkv, bias, table, heads, grid, &format!("{name}.attn"))?;
     let proj = layers::linear(g, store, &format!("{name}.attn.proj"), c, c, true, None)?;
     let x = linear(
@@ -228,10 +233,18 @@ fn swin_block(
         },
         &format!("{name}.attn.proj"),
     )?;
-    let norm2 = layers::layer_norm(g, store, &format!("{name}.norm2"), c)?;
-    let y = layer_norm(g, x, &norm2, EPS, &format!("{name}.norm2"))?;
+    let y = normalize(g, x, c, EPS, &format!("{name}.norm2"))?;
     let hidden = cfg.mlp_ratio * c;
-    let fc1 = layers::linear(g, store, &format!("{name}.mlp.fc1"), hidden, c, true, None)?;
+    let fc1 = layers::norm_linear(
+        g,
+        store,
+        &format!("{name}.norm2"),
+        &format!("{name}.mlp.fc1"),
+        hidden,
+        c,
+        true,
+        None,
+    )?;
     let y = linear(
         g,
         y,

@@ -44,3 +44,48 @@ pub fn layer_norm(g: &mut Graph, store: &WeightStore, name: &str, c: usize) -> R
     let beta = g.weight_shared(&format!("{name}.bias"), &[c], Layout::RowMajor, beta)?;
     Ok(NormWeight { gamma, beta, c })
 }
+
+/// `nn.LayerNorm(k)` at `norm` feeding `nn.Linear(k, n)` at `name`, with the norm's γ and β folded
+/// into the Linear: `W' = W·diag(γ)`, `b' = b + W·β` (exact in real arithmetic). The graph then
+/// runs [`crate::ops::layernorm::normalize`] before the GEMM. `scale` as in [`linear`], applied
+/// after folding.
+pub fn norm_linear(
+    g: &mut Graph,
+    store: &WeightStore,
+    norm: &str,
+    name: &str,
+    n: usize,
+    k: usize,
+    bias: bool,
+    scale: Option<(usize, f32)>,
+) -> Result<LinearWeight> {
+    let (rows, s) = scale.unwrap_or((0, 1.0));
+    let fold = || -> Result<(Vec<f32>, Vec<f32>)> {
+        let gamma = store.get(&format!("{norm}.weight"), &[k])?;
+        let beta = store.get(&format!("{norm}.bias"), &[k])?;
+        let mut w = store.get(&format!("{name}.weight"), &[n, k])?;
+        let mut b = if bias {
+            store.get(&format!("{name}.bias"), &[n])?
+        } else {
+            vec![0.0; n]
+        };
+        for o in 0..n {
+            let row = &mut w[o * k..(o + 1) * k];
+            let shift: f64 = row
+                .iter()
+                .zip(&beta)
+                .map(|(&wv, &bv)| wv as f64 * bv as f64)
+                .sum();
+            b[o] = (b[o] as f64 + shift) as f32;
+            row.iter_mut().zip(&gamma).for_each(|(wv, &gv)| *wv *= gv);
+            if o < rows {
+                row.iter_mut().for_each(|wv| *wv *= s);
+                b[o] *= s;
+            }
+        }
+        Ok((gemm::pack_linear(&w, n, k), b))
+    };
+    let w = store.packed(&format!("{name}.weight/after-{norm}"), || Ok(fold()?.0))?;
+    let b = store.packed(&format!("{name}.bias/after-{norm}"), || Ok(fold()?.1))?;
+    gemm::linear_weight_packed(g, name, w, n, k, Some(b))
+}

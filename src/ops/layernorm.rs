@@ -43,17 +43,23 @@ pub fn norm_weight(g: &mut Graph, name: &str, gamma: &[f32], beta: &[f32]) -> Re
     Ok(NormWeight { gamma, beta, c })
 }
 
-/// The kernel variant for rows of `c` channels.
-pub fn kernel(profile: KernelProfile, c: usize) -> KernelKey {
+/// The kernel variant for rows of `c` channels; `affine` applies γ and β.
+pub fn kernel(profile: KernelProfile, c: usize, affine: bool) -> KernelKey {
     let mut d = Defines::new();
     d.flag_if("VEC4", c.is_multiple_of(4))
-        .flag_if("COOPERATIVE", profile == KernelProfile::Gpu);
+        .flag_if("COOPERATIVE", profile == KernelProfile::Gpu)
+        .flag_if("NOAFFINE", !affine);
     KernelKey::new("layernorm", d)
 }
 
 /// Every variant, for validation.
 pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
-    vec![kernel(profile, 4), kernel(profile, 3)]
+    let mut v = Vec::new();
+    for affine in [true, false] {
+        v.push(kernel(profile, 4, affine));
+        v.push(kernel(profile, 3, affine));
+    }
+    v
 }
 
 /// LayerNorm of `x` (`[.., C]`) over its last axis.
@@ -64,12 +70,28 @@ pub fn layer_norm(
     eps: f32,
     label: &str,
 ) -> Result<TensorId> {
+    norm(g, x, w.c, Some(w), eps, label)
+}
+
+/// LayerNorm without its affine part, `(x − mean) / sqrt(var + eps)`: for a LayerNorm whose γ and
+/// β are folded into the Linear that follows it (exact: `W·(γ⊙x̂ + β) + b = (W·diag γ)·x̂ + (W·β + b)`).
+pub fn normalize(g: &mut Graph, x: TensorId, c: usize, eps: f32, label: &str) -> Result<TensorId> {
+    norm(g, x, c, None, eps, label)
+}
+
+fn norm(
+    g: &mut Graph,
+    x: TensorId,
+    c_expected: usize,
+    w: Option<&NormWeight>,
+    eps: f32,
+    label: &str,
+) -> Result<TensorId> {
     let shape = g.shape(x).to_vec();
     let c = *shape.last().unwrap_or(&0);
-    if c != w.c {
+    if c != c_expected {
         return Err(Error::Shape(format!(
-            "{label}: input has {c} channels, the norm expects {}",
-            w.c
+            "{label}: input has {c} channels, the norm expects {c_expected}"
         )));
     }
     let rows = shape.iter().rev().skip(1).product::<usize>();
@@ -79,14 +101,14 @@ pub fn layer_norm(
         KernelProfile::Cpu => grid(groups(rows, 64)),
         KernelProfile::Gpu => grid(rows as u32),
     };
-    let d = Dispatch::new(kernel(profile, c), wg)
+    let mut d = Dispatch::new(kernel(profile, c, w.is_some()), wg)
         .params_u32(&[rows as u32, c as u32])
         .params_f32(&[eps])
         .params_u32(&[0])
-        .read(1, x)
-        .read(2, w.gamma)
-        .read(3, w.beta)
-        .write(5, out);
-    g.push(label, vec![d], 8 * (rows * c) as u64);
+        .read(1, x);
+    if let Some(w) = w {
+        d = d.read(2, w.gamma).read(3, w.beta);
+    }
+    g.push(label, vec![d.write(5, out)], 8 * (rows * c) as u64);
     Ok(out)
 }
