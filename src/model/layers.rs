@@ -49,6 +49,7 @@ pub fn layer_norm(g: &mut Graph, store: &WeightStore, name: &str, c: usize) -> R
 /// into the Linear: `W' = W·diag(γ)`, `b' = b + W·β` (exact in real arithmetic). The graph then
 /// runs [`crate::ops::layernorm::normalize`] before the GEMM. `scale` as in [`linear`], applied
 /// after folding.
+#[allow(clippy::too_many_arguments)]
 pub fn norm_linear(
     g: &mut Graph,
     store: &WeightStore,
