@@ -1,3 +1,22 @@
-//! Input and output: tensor layouts (and, later, images, depth maps and point clouds).
+//! Input and output: depth maps, RGB images, resizes, previews, point clouds, intrinsics,
+//! atomic file writing, and tensor layouts.
+//!
+//! Every reader returns a one-line [`crate::Error::File`] naming the file and the problem;
+//! every writer goes through [`atomic::write_atomic`] (no partial files, never an input
+//! overwritten).
 
+pub mod atomic;
+pub mod compare;
+pub mod depth;
+pub mod exr;
+pub mod image;
+pub mod intrinsics;
 pub mod layout;
+pub mod npy;
+pub mod pointcloud;
+pub mod preview;
+pub mod resize;
+
+pub use depth::{read_depth, read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
+pub use image::{read_rgb, RgbImage};
+pub use intrinsics::Intrinsics;
