@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use std::sync::Arc;
 
 /// How to choose the adapter and the kernel profile. [`ContextOptions::from_env`] reads the
-/// usual variables: `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`, `WGPU_POWER_PREF`, `DCIRNET_PROFILE`.
+/// usual variables: `WGPU_BACKEND`, `WGPU_ADAPTER_NAME`, `DCIRNET_PROFILE`.
 #[derive(Clone, Debug, Default)]
 pub struct ContextOptions {
     /// Backends to search; `None` means all that this build supports.
