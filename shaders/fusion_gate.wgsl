@@ -29,13 +29,7 @@ struct Params {
 @group(0) @binding(5) var<storage, read_write> stats: array<f32>;
 #endif
 #ifdef APPLY
-#ifdef VEC4
-alias V = vec4<f32>;
-const LANES: u32 = 4u;
-#else
-alias V = f32;
-const LANES: u32 = 1u;
-#endif
+#import lanes
 @group(0) @binding(1) var<storage, read> r: array<V>;
 @group(0) @binding(2) var<storage, read> d: array<V>;
 @group(0) @binding(3) var<storage, read> logits: array<vec4<f32>>;

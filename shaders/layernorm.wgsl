@@ -13,11 +13,7 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
-#ifdef VEC4
-alias V = vec4<f32>;
-#else
-alias V = f32;
-#endif
+#import lanes
 @group(0) @binding(1) var<storage, read> x: array<V>;
 @group(0) @binding(5) var<storage, read_write> y: array<V>;
 #ifndef NOAFFINE

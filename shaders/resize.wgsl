@@ -26,13 +26,7 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
-#ifdef VEC4
-alias V = vec4<f32>;
-const LANES: u32 = 4u;
-#else
-alias V = f32;
-const LANES: u32 = 1u;
-#endif
+#import lanes
 @group(0) @binding(1) var<storage, read> x: array<V>;
 #ifdef ADD
 @group(0) @binding(2) var<storage, read> addend: array<V>;

@@ -310,13 +310,12 @@ impl DepthCompleter {
     /// Runs one frame and waits: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`.
     pub fn complete(&self, rgb: &[u8], depth: &[f32]) -> Result<Completion> {
         self.write_inputs(rgb, depth)?;
-        let encoder = self
-            .ctx
-            .device()
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("dcirnet"),
-            });
-        let mut encoder = encoder;
+        let mut encoder =
+            self.ctx
+                .device()
+                .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                    label: Some("dcirnet"),
+                });
         self.encode(&mut encoder, FrameInput::Buffers, None)?;
         self.read_results(encoder)
     }

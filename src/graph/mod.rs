@@ -100,17 +100,7 @@ impl Graph {
         layout: Layout,
         data: Vec<f32>,
     ) -> Result<TensorId> {
-        let n: usize = shape.iter().product();
-        if data.len() != n {
-            return Err(Error::Tensor {
-                name: name.into(),
-                reason: format!(
-                    "has {} values, expected {n} for shape {shape:?}",
-                    data.len()
-                ),
-            });
-        }
-        Ok(self.add(name, shape, layout, TensorKind::Weight(Arc::new(data))))
+        self.weight_shared(name, shape, layout, Arc::new(data))
     }
 
     /// A constant tensor whose data is shared (weights packed once at load and reused by every
@@ -150,6 +140,18 @@ impl Graph {
         info.shape = shape.to_vec();
         info.layout = layout;
         Ok(())
+    }
+
+    /// `(h, w, C)` of a channels-last feature map `[H, W, C]`; a clear error naming `label` for
+    /// any other shape.
+    pub fn hwc(&self, t: TensorId, label: &str) -> Result<(usize, usize, usize)> {
+        match *self.shape(t) {
+            [h, w, c] => Ok((h, w, c)),
+            ref s => Err(Error::Shape(format!(
+                "{label}: '{}' has shape {s:?}, expected a feature map [H, W, C]",
+                self.info(t).name
+            ))),
+        }
     }
 
     /// A new intermediate tensor, to be written by a node.

@@ -394,7 +394,12 @@ impl PreparedGraph {
             label: Some(&self.label),
             timestamp_writes: None,
         });
-        for d in &self.dispatches {
+        self.record(&mut pass, 0..self.dispatches.len());
+    }
+
+    /// Records dispatches `range` into `pass`.
+    fn record(&self, pass: &mut wgpu::ComputePass<'_>, range: std::ops::Range<usize>) {
+        for d in &self.dispatches[range] {
             pass.set_pipeline(&d.pipeline.pipeline);
             pass.set_bind_group(0, &d.bind_group, &[]);
             let [x, y, z] = d.workgroups;
@@ -412,12 +417,7 @@ impl PreparedGraph {
                     label: Some(&node.label),
                     timestamp_writes: None,
                 });
-                for d in &self.dispatches[node.dispatches.clone()] {
-                    pass.set_pipeline(&d.pipeline.pipeline);
-                    pass.set_bind_group(0, &d.bind_group, &[]);
-                    let [x, y, z] = d.workgroups;
-                    pass.dispatch_workgroups(x, y, z);
-                }
+                self.record(&mut pass, node.dispatches.clone());
             }
             encoder.write_timestamp(queries, i as u32 + 1);
         }

@@ -6,8 +6,8 @@
 use super::config::{DcirConfig, CONFIG_KEY, FORMAT};
 use crate::error::{Error, Result};
 use safetensors::{Dtype, SafeTensors};
+use std::collections::BTreeMap;
 use std::collections::HashMap;
-use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
@@ -19,9 +19,9 @@ pub type Packed = Arc<Vec<f32>>;
 pub struct WeightStore {
     origin: PathBuf,
     bytes: Vec<u8>,
-    shapes: BTreeMap<String, (Vec<usize>, Dtype)>,
+    /// Per tensor: shape, dtype and the byte range of its data in `bytes` (found once at open).
+    shapes: BTreeMap<String, (Vec<usize>, Dtype, std::ops::Range<usize>)>,
     metadata: BTreeMap<String, String>,
-    used: Mutex<BTreeSet<String>>,
     packed: Mutex<HashMap<String, Packed>>,
 }
 
@@ -50,17 +50,21 @@ impl WeightStore {
             .unwrap_or_default();
         let st = SafeTensors::deserialize(&bytes)
             .map_err(|e| file_err(format!("corrupt safetensors file: {e}")))?;
+        let base = bytes.as_ptr() as usize;
         let shapes = st
             .tensors()
             .into_iter()
-            .map(|(name, view)| (name, (view.shape().to_vec(), view.dtype())))
+            .map(|(name, view)| {
+                let start = view.data().as_ptr() as usize - base;
+                let range = start..start + view.data().len();
+                (name, (view.shape().to_vec(), view.dtype(), range))
+            })
             .collect();
         Ok(WeightStore {
             origin: origin.into(),
             bytes,
             shapes,
             metadata,
-            used: Mutex::new(BTreeSet::new()),
             packed: Mutex::new(HashMap::new()),
         })
     }
@@ -141,6 +145,11 @@ impl WeightStore {
         DcirConfig::from_json(json).map_err(|e| err(e.to_string()))
     }
 
+    /// A metadata value of the file.
+    pub fn metadata(&self, key: &str) -> Option<&str> {
+        self.metadata.get(key).map(String::as_str)
+    }
+
     /// Every tensor name in the file.
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.shapes.keys().map(String::as_str)
@@ -148,7 +157,7 @@ impl WeightStore {
 
     /// The stored shape of `name`, if present.
     pub fn shape(&self, name: &str) -> Option<&[usize]> {
-        self.shapes.get(name).map(|(s, _)| s.as_slice())
+        self.shapes.get(name).map(|(s, _, _)| s.as_slice())
     }
 
     /// The tensor `name` as f32, checking that it has `shape`.
@@ -157,17 +166,13 @@ impl WeightStore {
             name: format!("{name} (in {})", self.origin.display()),
             reason,
         };
-        let (stored, _) = self
+        let (stored, _, _) = self
             .shapes
             .get(name)
             .ok_or_else(|| err("is missing".into()))?;
         if stored != shape {
             return Err(err(format!("has shape {stored:?}, expected {shape:?}")));
         }
-        self.used
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(name.to_string());
         self.decode(name)
     }
 
@@ -185,16 +190,12 @@ impl WeightStore {
     }
 
     fn decode(&self, name: &str) -> Result<Vec<f32>> {
-        let st = SafeTensors::deserialize(&self.bytes).map_err(|e| Error::File {
-            path: self.origin.clone(),
-            reason: e.to_string(),
-        })?;
-        let view = st.tensor(name).map_err(|e| Error::Tensor {
+        let (_, dtype, range) = self.shapes.get(name).ok_or_else(|| Error::Tensor {
             name: name.into(),
-            reason: e.to_string(),
+            reason: "is missing".into(),
         })?;
-        let raw = view.data();
-        let out = match view.dtype() {
+        let raw = &self.bytes[range.clone()];
+        let out = match *dtype {
             Dtype::F32 => raw
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
@@ -238,7 +239,7 @@ impl WeightStore {
         for (name, shape) in expected {
             match self.shapes.get(name) {
                 None => missing.push(name.clone()),
-                Some((s, _)) if s != shape => {
+                Some((s, _, _)) if s != shape => {
                     misshaped.push(format!("{name}: {s:?}, expected {shape:?}"))
                 }
                 _ => {}

@@ -388,16 +388,6 @@ impl From<TensorId> for ConvInput {
     }
 }
 
-fn hwc(g: &Graph, t: TensorId, label: &str) -> Result<(usize, usize, usize)> {
-    match *g.shape(t) {
-        [h, w, c] => Ok((h, w, c)),
-        ref s => Err(Error::Shape(format!(
-            "{label}: '{}' has shape {s:?}, expected a feature map [H, W, C]",
-            g.info(t).name
-        ))),
-    }
-}
-
 /// `act(conv(x) + bias) + residual` for `x` of shape `[H, W, Cin]`; returns `[oh, ow, n]`
 /// (`n` = Cout unless the weight pads its outputs).
 pub fn conv2d(
@@ -430,7 +420,7 @@ pub fn conv2d_cat(
     }
     let mut geo = Vec::with_capacity(inputs.len());
     for (inp, seg) in inputs.iter().zip(&w.segments) {
-        let (h, wd, c) = hwc(g, inp.tensor, label)?;
+        let (h, wd, c) = g.hwc(inp.tensor, label)?;
         let (off, count) = inp.channels.unwrap_or((0, c));
         if off + count > c || count != seg.padded {
             return Err(Error::Shape(format!(

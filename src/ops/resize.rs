@@ -23,16 +23,6 @@ pub fn variants() -> Vec<KernelKey> {
     v
 }
 
-fn hwc(g: &Graph, t: TensorId, label: &str) -> Result<(usize, usize, usize)> {
-    match *g.shape(t) {
-        [h, w, c] => Ok((h, w, c)),
-        ref s => Err(Error::Shape(format!(
-            "{label}: '{}' has shape {s:?}, expected a feature map [H, W, C]",
-            g.info(t).name
-        ))),
-    }
-}
-
 /// One dispatch: `nch` channels of `x` (from `x_off`) resampled to `out_h × out_w` into channels
 /// `y_off..` of `y` (pixel stride `y_stride`); channels from `in_c` on are written as zero.
 #[allow(clippy::too_many_arguments)]
@@ -84,7 +74,7 @@ pub fn resize(
     add: Option<TensorId>,
     label: &str,
 ) -> Result<TensorId> {
-    let (_, _, c) = hwc(g, x, label)?;
+    let (_, _, c) = g.hwc(x, label)?;
     resize_channels(g, x, (0, c), size, add, label)
 }
 
@@ -97,7 +87,7 @@ pub fn resize_channels(
     add: Option<TensorId>,
     label: &str,
 ) -> Result<TensorId> {
-    let (_, _, c) = hwc(g, x, label)?;
+    let (_, _, c) = g.hwc(x, label)?;
     if out_h == 0 || out_w == 0 || count == 0 || offset + count > c {
         return Err(Error::Shape(format!(
             "{label}: resize channels {offset}..{} of {c} to {out_h}x{out_w}",
@@ -126,7 +116,7 @@ pub fn adaptive_avg_pool(
     (out_h, out_w): (usize, usize),
     label: &str,
 ) -> Result<TensorId> {
-    let (h, w, c) = hwc(g, x, label)?;
+    let (h, w, c) = g.hwc(x, label)?;
     if out_h == 0 || out_w == 0 {
         return Err(Error::Shape(format!("{label}: pool to {out_h}x{out_w}")));
     }
@@ -148,7 +138,7 @@ pub fn concat(
 ) -> Result<TensorId> {
     let mut chans = Vec::with_capacity(inputs.len());
     for &t in inputs {
-        chans.push(hwc(g, t, label)?.2);
+        chans.push(g.hwc(t, label)?.2);
     }
     let real: usize = chans.iter().sum();
     if inputs.is_empty() || out_h == 0 || out_w == 0 || align == 0 {

@@ -97,6 +97,40 @@ impl TextureIo {
         (self.size.0.div_ceil(8), self.size.1.div_ceil(8))
     }
 
+    /// One dispatch over the frame: bind group 0 = the parameter block and `entries`. The bind
+    /// group is made per call because the host's texture views may change every frame.
+    fn dispatch<const N: usize>(
+        &self,
+        device: &wgpu::Device,
+        encoder: &mut wgpu::CommandEncoder,
+        label: &str,
+        pipeline: &Pipeline,
+        entries: [(u32, wgpu::BindingResource<'_>); N],
+    ) {
+        let mut all = vec![wgpu::BindGroupEntry {
+            binding: 0,
+            resource: self.params.as_entire_binding(),
+        }];
+        all.extend(
+            entries
+                .into_iter()
+                .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource }),
+        );
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some(label),
+            layout: &pipeline.layout,
+            entries: &all,
+        });
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(label),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&pipeline.pipeline);
+        pass.set_bind_group(0, &bind_group, &[]);
+        let (x, y) = self.groups();
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
     /// Records the copy of the frame's textures into `rgb255` and `depth` (buffer, offset, bytes).
     pub fn encode_inputs(
         &self,
@@ -112,40 +146,13 @@ impl TextureIo {
         } else {
             &self.from_unorm
         };
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("dcirnet/textures-in"),
-            layout: &pipeline.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: self.params.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(rgb),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::TextureView(depth),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: buffer(rgb255.0, rgb255.1, rgb255.2),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 6,
-                    resource: buffer(depth_out.0, depth_out.1, depth_out.2),
-                },
-            ],
-        });
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("dcirnet/textures-in"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&pipeline.pipeline);
-        pass.set_bind_group(0, &bind_group, &[]);
-        let (x, y) = self.groups();
-        pass.dispatch_workgroups(x, y, 1);
+        let entries = [
+            (1, wgpu::BindingResource::TextureView(rgb)),
+            (2, wgpu::BindingResource::TextureView(depth)),
+            (5, buffer(rgb255.0, rgb255.1, rgb255.2)),
+            (6, buffer(depth_out.0, depth_out.1, depth_out.2)),
+        ];
+        self.dispatch(device, encoder, "dcirnet/textures-in", pipeline, entries);
     }
 
     /// Records the copy of `depth` (buffer, offset, bytes) into the R32Float `output` view.
@@ -156,31 +163,16 @@ impl TextureIo {
         depth: (&wgpu::Buffer, u64, u64),
         output: &wgpu::TextureView,
     ) {
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("dcirnet/texture-out"),
-            layout: &self.to_texture.layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: self.params.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: buffer(depth.0, depth.1, depth.2),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: wgpu::BindingResource::TextureView(output),
-                },
-            ],
-        });
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("dcirnet/texture-out"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.to_texture.pipeline);
-        pass.set_bind_group(0, &bind_group, &[]);
-        let (x, y) = self.groups();
-        pass.dispatch_workgroups(x, y, 1);
+        let entries = [
+            (1, buffer(depth.0, depth.1, depth.2)),
+            (5, wgpu::BindingResource::TextureView(output)),
+        ];
+        self.dispatch(
+            device,
+            encoder,
+            "dcirnet/texture-out",
+            &self.to_texture,
+            entries,
+        );
     }
 }

@@ -32,6 +32,7 @@ const SNIPPETS: &[(&str, &str)] = table![
     "shared/gelu",
     "shared/grid",
     "shared/im2col",
+    "shared/lanes",
 ];
 
 /// Names of every kernel source.

@@ -12,12 +12,10 @@ use dcirnet::ops::gemm::{self, Act};
 use dcirnet::ops::resize;
 use dcirnet::{GpuContext, KernelProfile};
 use rand::rngs::SmallRng;
-use rand::{Rng, SeedableRng};
-use std::time::{Duration, Instant};
+use rand::SeedableRng;
+use std::time::Duration;
 
-fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
-    (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
-}
+use crate::bench_gemm::random;
 
 /// What one case builds.
 enum Case {
@@ -154,24 +152,7 @@ fn time_case(ctx: &GpuContext, case: &Case, min: Duration) -> Result<(f64, f64, 
         p.write_input(ctx.queue(), t, &random(n, &mut rng))
             .map_err(|e| e.to_string())?;
     }
-    let run = |reps: usize| -> Result<f64, String> {
-        let mut enc = ctx.device().create_command_encoder(&Default::default());
-        for _ in 0..reps {
-            p.encode(&mut enc);
-        }
-        let t = Instant::now();
-        ctx.queue().submit([enc.finish()]);
-        ctx.wait_idle().map_err(|e| e.to_string())?;
-        Ok(t.elapsed().as_secs_f64())
-    };
-    let first = run(1)?;
-    let once = run(1)?;
-    let reps = ((min.as_secs_f64() / once.max(1e-6)) as usize).clamp(1, 1000);
-    let per = if reps == 1 {
-        once
-    } else {
-        run(reps)? / reps as f64
-    };
+    let (first, per) = crate::bench_gemm::time_prepared(ctx, &p, min)?;
     Ok((per, first, flop))
 }
 

@@ -18,7 +18,7 @@ pub const SHAPES: &[(usize, usize, usize)] = &[
     (1024, 1024, 1024),
 ];
 
-fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
+pub fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
 }
 
@@ -35,6 +35,18 @@ fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Re
     let p = PreparedGraph::new(ctx, &g, "bench").map_err(|e| e.to_string())?;
     p.write_input(ctx.queue(), a, &random(m * k, &mut rng))
         .map_err(|e| e.to_string())?;
+    let (jit, per) = time_prepared(ctx, &p, min)?;
+    eprintln!("  {} {m}x{k}x{n}: first dispatch {jit:.2} s", ctx.profile());
+    Ok(per)
+}
+
+/// Times a prepared graph: `(seconds of the first run, shader JIT included; seconds per run)`,
+/// the graph encoded as many times as fill `min` into one submission.
+pub fn time_prepared(
+    ctx: &GpuContext,
+    p: &PreparedGraph,
+    min: Duration,
+) -> Result<(f64, f64), String> {
     let run = |reps: usize| -> Result<f64, String> {
         let mut enc = ctx.device().create_command_encoder(&Default::default());
         for _ in 0..reps {
@@ -45,11 +57,15 @@ fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Re
         ctx.wait_idle().map_err(|e| e.to_string())?;
         Ok(t.elapsed().as_secs_f64())
     };
-    let jit = run(1)?; // the first dispatch compiles the shader
-    eprintln!("  {} {m}x{k}x{n}: first dispatch {jit:.2} s", ctx.profile());
+    let first = run(1)?;
     let once = run(1)?;
     let reps = ((min.as_secs_f64() / once.max(1e-6)) as usize).clamp(1, 1000);
-    Ok(run(reps)? / reps as f64)
+    let per = if reps == 1 {
+        once
+    } else {
+        run(reps)? / reps as f64
+    };
+    Ok((first, per))
 }
 
 fn time_sgemm(m: usize, k: usize, n: usize, min: Duration) -> f64 {

@@ -132,20 +132,8 @@ fn compare_model(
             format!("{h}x{w}"),
             name,
             err,
-            gold_meta(golden, name)
+            gold.metadata(&format!("f32_rel_err.{name}")).unwrap_or("-")
         );
     }
     Ok(())
-}
-
-fn gold_meta(path: &Path, name: &str) -> String {
-    let bytes = std::fs::read(path).unwrap_or_default();
-    safetensors::SafeTensors::read_metadata(&bytes)
-        .ok()
-        .and_then(|(_, m)| {
-            m.metadata()
-                .as_ref()
-                .and_then(|m| m.get(&format!("f32_rel_err.{name}")).cloned())
-        })
-        .unwrap_or_else(|| "-".into())
 }
