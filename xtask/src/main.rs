@@ -8,6 +8,11 @@
 //!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
 //! - `bench heads [--config paper|tiny] [--size HxW] [--cat auto|fused|materialise]`: per-node
 //!   time of the fusion modules, the decoder and the refinement on random weights.
+//! - `bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] [--no-torch]
+//!   [--no-cold-start]`: the whole network end to end for both configurations, next to the PyTorch
+//!   reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against the GEMM
+//!   ceiling, per-stage GPU times, pipelines, the memory plan, cold start with an empty and a
+//!   populated Mesa shader cache.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 
@@ -15,6 +20,7 @@ mod bench_backbone;
 mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
+mod bench_model;
 mod parity;
 
 use dcirnet::model::WeightStore;
@@ -30,12 +36,14 @@ fn main() {
             Some("backbone") => bench_backbone::run(&args[2..]),
             Some("conv") => bench_conv::run(&args[2..]),
             Some("heads") => bench_heads::run(&args[2..]),
+            Some("model") => bench_model::run(&args[2..]),
+            Some("cold-start") => bench_model::cold_start_child(&args[2..]),
             other => Err(format!(
-                "unknown benchmark {other:?}; available: gemm, backbone, conv, heads"
+                "unknown benchmark {other:?}; available: gemm, backbone, conv, heads, model"
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv|heads [...] | cargo xtask parity [...]"
+            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...]"
                 .to_string(),
         ),
     };

@@ -10,7 +10,7 @@ use dcirnet::GpuContext;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn python() -> PathBuf {
+pub fn python() -> PathBuf {
     std::env::var_os("DCIRNET_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| PathBuf::from(".venv-ref/bin/python"))

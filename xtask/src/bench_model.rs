@@ -1,0 +1,299 @@
+//! `bench model`: the whole DCIRNet end to end (frame in, completed depth read back) for the
+//! paper and tiny configurations, next to the PyTorch reference on the CPU with the same weights
+//! in the same run, with GFLOP/s against the GEMM ceiling of the same run, per-stage GPU times,
+//! the number of pipelines, the static memory plan, and the cold start of a new process with an
+//! empty and a populated Mesa shader cache.
+
+use dcirnet::graph::timing;
+use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};
+use rand::{Rng, SeedableRng};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+const USAGE: &str = "bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] \
+[--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start]";
+
+/// The weights each configuration is benchmarked with: the committed tiny test model and the
+/// paper-configuration weights that `cargo xtask parity` writes.
+fn default_weights(config: &str) -> Result<PathBuf, String> {
+    match config {
+        "tiny" => Ok(PathBuf::from("tests/golden/tiny_weights.safetensors")),
+        "paper" => Ok(PathBuf::from("target/parity/paper_weights.safetensors")),
+        other => Err(format!("unknown configuration {other}; {USAGE}")),
+    }
+}
+
+/// Random frame inputs: RGB bytes and depths in [0.3, 1.5] m with 30% holes.
+fn frame(h: usize, w: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
+    let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
+    let rgb = (0..h * w * 3).map(|_| rng.random::<u8>()).collect();
+    let depth = (0..h * w)
+        .map(|_| {
+            if rng.random::<f32>() < 0.3 {
+                0.0
+            } else {
+                rng.random_range(0.3f32..1.5)
+            }
+        })
+        .collect();
+    (rgb, depth)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// One engine measurement of a configuration at one size.
+struct EngineRow {
+    build_s: f64,
+    first_s: f64,
+    warm_median_s: f64,
+    warm_min_s: f64,
+    flops: u64,
+    pipelines: usize,
+    stages: Vec<(String, f64, u64)>,
+    memory: dcirnet::graph::MemoryReport,
+}
+
+fn bench_engine(
+    ctx: &GpuContext,
+    net: &DcirNet,
+    (h, w): (usize, usize),
+    runs: usize,
+) -> Result<EngineRow, String> {
+    let e = |e: dcirnet::Error| e.to_string();
+    let t = Instant::now();
+    let completer = DepthCompleter::new(ctx, net, &CompleterOptions::new(h, w)).map_err(e)?;
+    let build_s = t.elapsed().as_secs_f64();
+    let (rgb, depth) = frame(h, w, 7);
+    let t = Instant::now();
+    completer.complete(&rgb, &depth).map_err(e)?;
+    let first_s = t.elapsed().as_secs_f64();
+    let mut warm = Vec::new();
+    for _ in 0..runs.max(1) {
+        let t = Instant::now();
+        completer.complete(&rgb, &depth).map_err(e)?;
+        warm.push(t.elapsed().as_secs_f64());
+    }
+    let graph = completer.graph();
+    let times = timing::time_nodes(ctx, graph).map_err(e)?;
+    let mut stages: BTreeMap<String, (f64, u64)> = BTreeMap::new();
+    for (node, &t) in graph.nodes().iter().zip(&times) {
+        let s = stages.entry(stage_group(&node.stage)).or_default();
+        s.0 += t;
+        s.1 += node.flops;
+    }
+    Ok(EngineRow {
+        build_s,
+        first_s,
+        warm_min_s: warm.iter().copied().fold(f64::INFINITY, f64::min),
+        warm_median_s: median(warm),
+        flops: graph.nodes().iter().map(|n| n.flops).sum(),
+        pipelines: graph.pipeline_count(),
+        stages: stages.into_iter().map(|(k, (t, f))| (k, t, f)).collect(),
+        memory: graph.memory(),
+    })
+}
+
+/// Stage names grouped to the parts of Fig. 2: each branch's patch embedding and stages, the
+/// fusion modules, the decoder, the refinement, and the input/output resampling.
+fn stage_group(stage: &str) -> String {
+    let parts: Vec<&str> = stage.split('.').collect();
+    match parts.as_slice() {
+        [b, "layers", i, ..] if b.starts_with("backbone") => format!("{b}.layers.{i}"),
+        [first, ..] => first.to_string(),
+        [] => String::new(),
+    }
+}
+
+/// The reference's forward times: size → (first, median) seconds.
+fn bench_torch(weights: &Path, sizes: &str, runs: usize) -> Result<BTreeMap<String, (f64, f64)>, String> {
+    let py = crate::parity::python();
+    let out = Command::new(&py)
+        .args(["xtask/reference/bench_ref.py", "--weights"])
+        .arg(weights)
+        .args(["--sizes", sizes, "--runs", &runs.to_string(), "--threads", "2"])
+        .env("OMP_NUM_THREADS", "2")
+        .env("OMP_WAIT_POLICY", "PASSIVE")
+        .output()
+        .map_err(|e| format!("could not run {} ({e}); see xtask/reference/setup-torch.sh", py.display()))?;
+    if !out.status.success() {
+        return Err(format!(
+            "bench_ref.py failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    let mut rows = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let v: serde_json::Value =
+            serde_json::from_str(line).map_err(|e| format!("bench_ref.py printed {line:?}: {e}"))?;
+        let num = |k: &str| v[k].as_f64().ok_or_else(|| format!("bench_ref.py: no {k} in {line}"));
+        let size = v["size"].as_str().unwrap_or_default().to_string();
+        rows.insert(size, (num("first_s")?, num("median_s")?));
+    }
+    Ok(rows)
+}
+
+/// `bench cold-start --weights W --size HxW` (the child process of the cold-start measurement):
+/// prints `open_s build_s first_s` of a fresh process.
+pub fn cold_start_child(args: &[String]) -> Result<(), String> {
+    let e = |e: dcirnet::Error| e.to_string();
+    let weights = crate::flag(args, "--weights").ok_or("--weights W")?;
+    let (h, w) = crate::parse_size(crate::flag(args, "--size").unwrap_or("240x320"))?;
+    let t = Instant::now();
+    let ctx = GpuContext::new().map_err(e)?;
+    let net = DcirNet::open(Path::new(weights)).map_err(e)?;
+    let open_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::new(h, w)).map_err(e)?;
+    let build_s = t.elapsed().as_secs_f64();
+    let (rgb, depth) = frame(h, w, 7);
+    let t = Instant::now();
+    completer.complete(&rgb, &depth).map_err(e)?;
+    println!("{open_s} {build_s} {}", t.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Runs the child in a new process with the given Mesa cache directory; returns
+/// (process wall seconds, open, build, first inference).
+fn cold_start(weights: &Path, size: &str, cache: &Path) -> Result<[f64; 4], String> {
+    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+    let t = Instant::now();
+    let out = Command::new(exe)
+        .args(["bench", "cold-start", "--size", size, "--weights"])
+        .arg(weights)
+        .env("MESA_SHADER_CACHE_DIR", cache)
+        .output()
+        .map_err(|e| e.to_string())?;
+    let wall = t.elapsed().as_secs_f64();
+    if !out.status.success() {
+        return Err(format!("cold-start child failed: {}", String::from_utf8_lossy(&out.stderr)));
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let v: Vec<f64> = text.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+    match v.as_slice() {
+        [a, b, c] => Ok([wall, *a, *b, *c]),
+        _ => Err(format!("cold-start child printed {text:?}")),
+    }
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    let e = |e: dcirnet::Error| e.to_string();
+    let configs = crate::flag(args, "--configs").unwrap_or("tiny,paper");
+    let sizes_arg = crate::flag(args, "--sizes").unwrap_or("224x224,240x320");
+    let sizes: Vec<(usize, usize)> = sizes_arg
+        .split(',')
+        .map(crate::parse_size)
+        .collect::<Result<_, _>>()?;
+    let runs: usize = crate::flag(args, "--runs")
+        .unwrap_or("3")
+        .parse()
+        .map_err(|_| format!("bad --runs; {USAGE}"))?;
+    let torch = !args.iter().any(|a| a == "--no-torch");
+    let cold = !args.iter().any(|a| a == "--no-cold-start");
+
+    let ctx = GpuContext::new().map_err(e)?;
+    println!("adapter: {} / kernel profile {}", ctx.adapter_summary(), ctx.profile());
+    let ceiling_before = crate::bench_gemm::gemm_rate(&ctx, 1024, 1024, 1024)?;
+    println!("GEMM ceiling (1024^3) at the start: {ceiling_before:.2} GFLOP/s");
+    let mut summary = Vec::new();
+    for config in configs.split(',') {
+        let weights = match crate::flag(args, &format!("--{config}-weights")) {
+            Some(p) => PathBuf::from(p),
+            None => default_weights(config)?,
+        };
+        if !weights.exists() {
+            return Err(format!(
+                "{}: missing (the paper weights come from `cargo xtask parity --sizes 224x224`)",
+                weights.display()
+            ));
+        }
+        let net = DcirNet::open(&weights).map_err(e)?;
+        let reference = if torch {
+            Some(bench_torch(&weights, sizes_arg, runs)?)
+        } else {
+            None
+        };
+        for &(h, w) in &sizes {
+            let r = bench_engine(&ctx, &net, (h, w), runs)?;
+            println!("\n{config} at {h}x{w}: build {:.2} s, first inference {:.2} s, warm median {:.3} s (min {:.3}) over {runs}; {} pipelines",
+                r.build_s, r.first_s, r.warm_median_s, r.warm_min_s, r.pipelines);
+            let m = &r.memory;
+            println!(
+                "  memory: intermediates {:.1} MB with reuse ({} slots) vs {:.1} MB one buffer each; io {:.1} MB; weights {:.1} MB; total {:.1} MB",
+                m.intermediate_peak as f64 / 1e6,
+                m.slots,
+                m.intermediate_no_reuse as f64 / 1e6,
+                m.io as f64 / 1e6,
+                m.weights as f64 / 1e6,
+                m.total() as f64 / 1e6
+            );
+            println!("  {:>36} {:>10} {:>8} {:>9}", "stage (GPU timestamps)", "ms", "GFLOP", "GFLOP/s");
+            let mut total = 0.0;
+            for (stage, t, f) in &r.stages {
+                total += t;
+                println!(
+                    "  {:>36} {:>10.2} {:>8.3} {:>9.2}",
+                    stage,
+                    t * 1e3,
+                    *f as f64 / 1e9,
+                    *f as f64 / t.max(1e-12) / 1e9
+                );
+            }
+            println!(
+                "  {:>36} {:>10.2} {:>8.3} {:>9.2}",
+                "sum of nodes",
+                total * 1e3,
+                r.flops as f64 / 1e9,
+                r.flops as f64 / total / 1e9
+            );
+            let t = reference
+                .as_ref()
+                .and_then(|m| m.get(&format!("{h}x{w}")).copied());
+            summary.push((config.to_string(), (h, w), r, t));
+        }
+        if cold {
+            let size = format!("{}x{}", sizes.last().unwrap().0, sizes.last().unwrap().1);
+            let cache = std::env::temp_dir().join(format!("dcirnet-cold-{config}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&cache);
+            let empty = cold_start(&weights, &size, &cache)?;
+            let warm = cold_start(&weights, &size, &cache)?;
+            let _ = std::fs::remove_dir_all(&cache);
+            for (what, v) in [("empty Mesa cache", empty), ("populated Mesa cache", warm)] {
+                println!(
+                    "cold start {config} {size}, {what}: process {:.2} s = context+weights {:.2} s + pipelines/buffers {:.2} s + first inference {:.2} s",
+                    v[0], v[1], v[2], v[3]
+                );
+            }
+        }
+    }
+    let ceiling_after = crate::bench_gemm::gemm_rate(&ctx, 1024, 1024, 1024)?;
+    let ceiling = 0.5 * (ceiling_before + ceiling_after);
+    println!("\nGEMM ceiling (1024^3): {ceiling_before:.2} GFLOP/s at the start, {ceiling_after:.2} at the end; mean {ceiling:.2}");
+    println!(
+        "{:>6} {:>8} {:>11} {:>9} {:>8} {:>12} {:>9} {:>10}",
+        "config", "size", "engine s", "GFLOP/s", "ceiling", "PyTorch s", "torch/us", "pipelines"
+    );
+    for (config, (h, w), r, t) in &summary {
+        let rate = r.flops as f64 / r.warm_median_s / 1e9;
+        let (ts, ratio) = match t {
+            Some((_, med)) => (format!("{med:.3}"), format!("{:.2}", med / r.warm_median_s)),
+            None => ("-".into(), "-".into()),
+        };
+        println!(
+            "{:>6} {:>8} {:>11.3} {:>9.2} {:>7.0}% {:>12} {:>9} {:>10}",
+            config,
+            format!("{h}x{w}"),
+            r.warm_median_s,
+            rate,
+            100.0 * rate / ceiling,
+            ts,
+            ratio,
+            r.pipelines
+        );
+    }
+    Ok(())
+}
