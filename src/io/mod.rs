@@ -1,4 +1,4 @@
-//! Input and output: depth maps, RGB images, resizes, previews, point clouds, intrinsics,
+//! Input and output: depth maps, RGB images, RGB-D frames, resizes, previews, point clouds, intrinsics,
 //! atomic file writing, and tensor layouts.
 //!
 //! Every reader returns a one-line [`crate::Error::File`] naming the file and the problem;
@@ -9,6 +9,7 @@ pub mod atomic;
 pub mod compare;
 pub mod depth;
 pub mod exr;
+pub mod frame;
 pub mod image;
 pub mod intrinsics;
 pub mod layout;
