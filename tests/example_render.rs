@@ -1,11 +1,11 @@
-//! The `headless_render` example's own path (its `render.rs`), run on a golden frame: the depth
+//! The `headless_render` example's own path (its `render` module), run on a golden frame: the depth
 //! that dcirnet wrote into the renderer's texture equals the command line's blocking path bit
 //! for bit, and the PNG shows the colour map and the point cloud. Also: a device with too-small
 //! limits is refused with a clear error.
 
 mod common;
 
-#[path = "../examples/headless_render/render.rs"]
+#[path = "../examples/headless_render/render/mod.rs"]
 #[allow(dead_code)]
 mod render;
 
@@ -113,7 +113,7 @@ fn example_path_gives_the_cli_depth_and_draws_both_halves() {
         }
     }
     assert!(
-        left.len() >= 40,
+        left.len() >= 100,
         "only {} colours in the colour map",
         left.len()
     );

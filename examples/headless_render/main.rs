@@ -12,8 +12,8 @@
 //!
 //! Without intrinsics it uses DREDS' simulated camera at the frame's size.
 
-// `tests/example_render.rs` reads what `main` leaves unused.
-#[allow(dead_code)]
+// `tests/example_render.rs` uses what `main` leaves unused.
+#[allow(dead_code, unused_imports)]
 mod render;
 
 use clap::Parser;

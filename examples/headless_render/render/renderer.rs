@@ -1,25 +1,14 @@
-//! The headless renderer of the `headless_render` example, everything but argument parsing: a
-//! host that owns its wgpu device, uploads an RGB-D frame as textures, records dcirnet and then
-//! its own render pass into one command encoder, submits once and writes the frame to PNG.
-//!
-//! The image has two halves: on the left the completed depth through Turbo (the colours of
-//! `dcirnet::io::preview`, over the raw depth's range, holes black); on the right the completed
-//! depth as a point cloud coloured by the RGB frame, seen from the camera swung
-//! [`RenderOptions::orbit_degrees`] around the cloud's centre.
-//!
-//! `tests/example_render.rs` includes this file, so the test runs the example's own path.
+//! The render pass: pipelines, the frame's textures, dcirnet and the two draws recorded into one
+//! encoder, one submit, the image and the completed depth read back.
 
-use dcirnet::io::depth::{DepthMap, DepthReadOptions};
-use dcirnet::io::frame::read_rgbd;
-use dcirnet::io::image::{write_rgb_png, RgbImage};
-use dcirnet::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
-use dcirnet::io::pointcloud::back_project;
+use super::camera::orbit_camera;
+use super::device::{Gpu, Readback};
+use dcirnet::io::depth::DepthMap;
+use dcirnet::io::image::RgbImage;
+use dcirnet::io::intrinsics::Intrinsics;
 use dcirnet::io::preview::{shared_range, turbo, PREVIEW_T_MIN};
 use dcirnet::wgpu::{self, util::DeviceExt};
-use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, FrameInput, Result};
-use glam::camera::rh::{proj::directx::perspective, view::look_at_mat4};
-use glam::{Mat4, Quat, Vec3};
-use std::path::{Path, PathBuf};
+use dcirnet::{DepthCompleter, Error, FrameInput, Result};
 
 /// The colour target's format (its bytes are the PNG's, alpha dropped).
 const TARGET_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
@@ -28,58 +17,6 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 pub const BACKGROUND: [u8; 3] = [15, 15, 20];
 /// Entries of the colour-map look-up table.
 const LUT_ENTRIES: u32 = 256;
-
-/// A device and queue the host created, with the adapter's description.
-pub struct Gpu {
-    pub device: wgpu::Device,
-    pub queue: wgpu::Queue,
-    pub adapter: wgpu::AdapterInfo,
-}
-
-/// The adapter a headless renderer picks: high performance, no surface; `WGPU_BACKEND` narrows
-/// the backends searched.
-pub fn adapter() -> Result<wgpu::Adapter> {
-    let instance =
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-        power_preference: wgpu::PowerPreference::HighPerformance,
-        ..Default::default()
-    }))
-    .map_err(|e| Error::NoAdapter(format!("no GPU adapter for the headless renderer: {e}")))
-}
-
-/// A device on `adapter` with `features` and `limits`.
-pub fn request_device(
-    adapter: &wgpu::Adapter,
-    features: wgpu::Features,
-    limits: wgpu::Limits,
-) -> Result<Gpu> {
-    let info = adapter.get_info();
-    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-        label: Some("headless-renderer"),
-        required_features: features,
-        required_limits: limits,
-        ..Default::default()
-    }))
-    .map_err(|e| Error::DeviceRequest {
-        adapter: info.name.clone(),
-        reason: e.to_string(),
-    })?;
-    Ok(Gpu {
-        device,
-        queue,
-        adapter: info,
-    })
-}
-
-/// The renderer's device, created as a host does: it asks dcirnet what it needs before
-/// `request_device` and adds that to its own needs (none beyond WebGPU's here).
-pub fn headless() -> Result<Gpu> {
-    let adapter = adapter()?;
-    let features = DepthCompleter::required_features();
-    let limits = DepthCompleter::required_limits();
-    request_device(&adapter, features, limits)
-}
 
 /// One RGB-D frame and its camera.
 pub struct Scene {
@@ -125,50 +62,6 @@ struct ViewUniform {
     range: [f32; 4],
     viewport: [f32; 4],
     frame: [u32; 4],
-}
-
-/// The camera of the point-cloud half. The frame's own camera sits at the origin looking down
-/// −z (the y-up world of `render.wgsl`); this one looks at the centre of the raw depth's points
-/// from that camera's direction swung `degrees` about the vertical, with the frame camera's
-/// vertical field of view, just far enough back for 98 % of the points to be in view (a few
-/// stray readings do not shrink the picture).
-pub fn orbit_camera(scene: &Scene, degrees: f32, aspect: f32) -> Result<Mat4> {
-    let points: Vec<Vec3> = back_project(&scene.raw, &scene.intrinsics, None)?
-        .iter()
-        .map(|p| Vec3::new(p.xyz[0], -p.xyz[1], -p.xyz[2]))
-        .collect();
-    if points.is_empty() {
-        return Err(Error::Shape(
-            "the raw depth has no valid pixel to centre the point-cloud view on".into(),
-        ));
-    }
-    let centre = points.iter().sum::<Vec3>() / points.len() as f32;
-    let back = Quat::from_rotation_y(degrees.to_radians()) * (-centre).normalize_or(Vec3::Z);
-    let right = (-back).cross(Vec3::Y).normalize_or(Vec3::X);
-    let up = right.cross(-back);
-    let k = &scene.intrinsics;
-    let tan_y = k.height as f32 / (2.0 * k.fy as f32);
-    let tan_x = aspect * tan_y;
-    // The eye distance at which each point is just inside the view.
-    let mut needed: Vec<f32> = points
-        .iter()
-        .map(|&p| {
-            let q = p - centre;
-            q.dot(back) + (q.dot(right).abs() / tan_x).max(q.dot(up).abs() / tan_y)
-        })
-        .collect();
-    needed.sort_by(f32::total_cmp);
-    let distance = (1.05 * needed[(needed.len() - 1) * 98 / 100]).max(1e-3);
-    let eye = centre + back * distance;
-    // wgpu's clip space is DirectX's: y up, depth 0..1 (what `Mat4::perspective_rh` gave before
-    // glam 0.34 moved the camera constructors into `glam::camera`).
-    let proj = perspective(
-        2.0 * tan_y.atan(),
-        aspect,
-        0.01 * distance,
-        100.0 * distance,
-    );
-    Ok(proj * look_at_mat4(eye, centre, Vec3::Y))
 }
 
 /// Pipelines and resources that do not change from frame to frame.
@@ -528,158 +421,4 @@ fn texture_desc<'a>(
         usage,
         view_formats: &[],
     }
-}
-
-/// A texture copied into a mappable buffer, rows padded to wgpu's 256-byte alignment.
-struct Readback {
-    buffer: wgpu::Buffer,
-    row: usize,
-    padded_row: usize,
-    rows: usize,
-}
-
-impl Readback {
-    /// Records the copy of `texture` (`texel_bytes` per texel) into a new buffer.
-    fn record(
-        device: &wgpu::Device,
-        encoder: &mut wgpu::CommandEncoder,
-        texture: &wgpu::Texture,
-        texel_bytes: u32,
-    ) -> Self {
-        let size = texture.size();
-        let row = size.width * texel_bytes;
-        let padded_row =
-            row.div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("headless-renderer/readback"),
-            size: padded_row as u64 * size.height as u64,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        encoder.copy_texture_to_buffer(
-            texture.as_image_copy(),
-            wgpu::TexelCopyBufferInfo {
-                buffer: &buffer,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(padded_row),
-                    rows_per_image: None,
-                },
-            },
-            size,
-        );
-        Readback {
-            buffer,
-            row: row as usize,
-            padded_row: padded_row as usize,
-            rows: size.height as usize,
-        }
-    }
-
-    /// Waits for the copy (already submitted) and returns the rows without their padding.
-    fn bytes(&self, gpu: &Gpu) -> Result<Vec<u8>> {
-        let slice = self.buffer.slice(..);
-        slice.map_async(wgpu::MapMode::Read, |_| {});
-        gpu.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Gpu {
-                action: "waiting for the frame".into(),
-                reason: e.to_string(),
-            })?;
-        let mapped = slice.get_mapped_range().map_err(|e| Error::Gpu {
-            action: "mapping the read-back buffer".into(),
-            reason: e.to_string(),
-        })?;
-        let mut out = Vec::with_capacity(self.row * self.rows);
-        for r in mapped.chunks(self.padded_row).take(self.rows) {
-            out.extend_from_slice(&r[..self.row]);
-        }
-        Ok(out)
-    }
-}
-
-/// What the example was asked to do.
-pub struct Args {
-    pub rgb: PathBuf,
-    pub depth: PathBuf,
-    pub weights: PathBuf,
-    /// Where the intrinsics come from.
-    pub camera: Camera,
-    pub output: PathBuf,
-    /// The image size (width, height); `None`: two frame-sized halves.
-    pub size: Option<(u32, u32)>,
-}
-
-/// The intrinsics of the frame.
-pub enum Camera {
-    /// `fx fy cx cy` in pixels of the input frame.
-    Pixels([f64; 4]),
-    /// A TransCG `camIntrinsics` `.npy` (at 1280x720) or a JSON file (see `dcirnet::io::intrinsics`).
-    File(PathBuf),
-    /// DREDS' simulated camera at the frame's size.
-    DredsSim,
-}
-
-impl Camera {
-    fn at(&self, width: u32, height: u32) -> Result<Intrinsics> {
-        let k = match self {
-            Camera::Pixels([fx, fy, cx, cy]) => Intrinsics {
-                fx: *fx,
-                fy: *fy,
-                cx: *cx,
-                cy: *cy,
-                width,
-                height,
-            },
-            Camera::File(p) => Intrinsics::read(p, TRANSCG_RESOLUTION)?.scaled_to(width, height),
-            Camera::DredsSim => Intrinsics::dreds_sim(width, height),
-        };
-        k.validate()
-            .map_err(|e| Error::Shape(format!("intrinsics: {e}")))?;
-        Ok(k)
-    }
-}
-
-/// A finished run: the device, the completer and the frame it rendered, and the result.
-pub struct Run {
-    pub gpu: Gpu,
-    pub completer: DepthCompleter,
-    pub scene: Scene,
-    pub rendered: Rendered,
-}
-
-/// Reads the frame, creates the headless device and the completer on it, renders and writes
-/// the PNG atomically (never over an input).
-pub fn run(args: &Args) -> Result<Run> {
-    let (rgb, raw) = read_rgbd(&args.rgb, &args.depth, &DepthReadOptions::default())?;
-    let intrinsics = args.camera.at(raw.width, raw.height)?;
-    let net = DcirNet::open(&args.weights)?;
-    let gpu = headless()?;
-    let options = CompleterOptions::new(raw.height as usize, raw.width as usize);
-    let completer = DepthCompleter::from_device(
-        &gpu.device,
-        &gpu.queue,
-        Some(gpu.adapter.clone()),
-        &net,
-        &options,
-    )?;
-    let renderer = Renderer::new(&gpu)?;
-    let scene = Scene {
-        rgb,
-        raw,
-        intrinsics,
-    };
-    let mut render_options = RenderOptions::for_frame(scene.raw.width, scene.raw.height);
-    if let Some(size) = args.size {
-        render_options.size = size;
-    }
-    let rendered = renderer.render(&gpu, &completer, &scene, &render_options)?;
-    let inputs: [&Path; 3] = [&args.rgb, &args.depth, &args.weights];
-    write_rgb_png(&args.output, &rendered.image, &inputs)?;
-    Ok(Run {
-        gpu,
-        completer,
-        scene,
-        rendered,
-    })
 }
