@@ -51,7 +51,29 @@ pub struct Completion {
     pub debug: Option<[Vec<f32>; 3]>,
 }
 
-/// The inputs of one frame, for [`DepthCompleter::encode`].
+/// The inputs of one frame, for [`DepthCompleter::encode`]: the host's textures, or the
+/// completer's own input buffers already filled.
+///
+/// With textures, the copy into the input buffers is recorded in the same encoder (one small
+/// compute pass; the views may change from frame to frame). The texture path is shown on
+/// [`DepthCompleter`]; the buffer path, which is what [`DepthCompleter::complete`] does:
+///
+/// ```
+/// # fn main() -> dcirnet::Result<()> {
+/// # let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_weights.safetensors");
+/// use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, FrameInput, GpuContext};
+/// let ctx = GpuContext::new()?;
+/// let (h, w) = (126, 224);
+/// let completer = DepthCompleter::new(&ctx, &DcirNet::open(&weights)?, &CompleterOptions::new(h, w))?;
+/// // RGB bytes and raw depth in metres (0 = missing) queued into the input buffers...
+/// completer.write_inputs(&vec![128; h * w * 3], &vec![0.8; h * w])?;
+/// let mut encoder = ctx.device().create_command_encoder(&Default::default());
+/// // ... then recorded with no texture at all.
+/// completer.encode(&mut encoder, FrameInput::Buffers, None)?;
+/// let out = completer.read_results(encoder)?; // submits and waits
+/// assert_eq!(out.depth.len(), h * w);
+/// # Ok(()) }
+/// ```
 pub enum FrameInput<'a> {
     /// RGB as an `Rgba8Unorm` or `Rgba8UnormSrgb` texture view (set `srgb` for the latter) and
     /// raw depth as an `R32Float` view, both of the frame size and with `TEXTURE_BINDING` usage.
@@ -65,18 +87,67 @@ pub enum FrameInput<'a> {
     Buffers,
 }
 
-/// DCIRNet ready to run on frames of one size.
+/// DCIRNet ready to run on frames of one size, on a device that the host owns (or on a
+/// [`GpuContext`] of dcirnet's own, [`DepthCompleter::new`]).
 ///
-/// ```no_run
+/// A renderer asks for [`DepthCompleter::required_features`] and
+/// [`DepthCompleter::required_limits`] when it creates its device, prepares the completer once
+/// (weights upload, pipelines), and every frame records the whole inference into its own
+/// command encoder with [`DepthCompleter::encode`] (no submit, no wait), then samples the
+/// `R32Float` output texture in its own passes. [`DepthCompleter::complete`] is the blocking
+/// helper for simple callers (the command line); both paths give the same bits.
+/// `examples/headless_render` is a whole renderer built this way.
+///
+/// ```
 /// # fn main() -> dcirnet::Result<()> {
-/// use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};
-/// let ctx = GpuContext::new()?;
-/// let net = DcirNet::open(std::path::Path::new("assets/dcirnet-tiny.safetensors"))?;
-/// let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::new(240, 320))?;
-/// let rgb = vec![128u8; 240 * 320 * 3];
-/// let depth = vec![0.8f32; 240 * 320];
-/// let out = completer.complete(&rgb, &depth)?;
-/// assert_eq!(out.depth.len(), 240 * 320);
+/// # let weights = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_weights.safetensors");
+/// use dcirnet::wgpu::{self, util::DeviceExt};
+/// use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, FrameInput};
+/// // The host's device, with what dcirnet needs added to the host's own needs.
+/// let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+/// let adapter = pollster::block_on(instance.request_adapter(&Default::default())).expect("an adapter");
+/// let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+///     required_features: DepthCompleter::required_features(),
+///     required_limits: DepthCompleter::required_limits(),
+///     ..Default::default()
+/// }))
+/// .expect("a device");
+///
+/// // Once: the network prepared for 224×126 frames, and the texture it writes.
+/// let (w, h) = (224u32, 126u32);
+/// let net = DcirNet::open(&weights)?;
+/// let options = CompleterOptions::new(h as usize, w as usize);
+/// let completer = DepthCompleter::from_device(&device, &queue, Some(adapter.get_info()), &net, &options)?;
+/// let completed = completer.create_output_texture(&device); // R32Float, DepthCompleter::output_usages()
+///
+/// // Every frame: the host's RGB (Rgba8Unorm) and raw depth (R32Float, metres) textures...
+/// let texture = |format, bytes: &[u8]| {
+///     let size = wgpu::Extent3d { width: w, height: h, depth_or_array_layers: 1 };
+///     let usage = wgpu::TextureUsages::TEXTURE_BINDING;
+///     let desc = wgpu::TextureDescriptor { label: None, size, mip_level_count: 1, sample_count: 1,
+///         dimension: wgpu::TextureDimension::D2, format, usage, view_formats: &[] };
+///     device.create_texture_with_data(&queue, &desc, Default::default(), bytes)
+/// };
+/// let rgb = texture(wgpu::TextureFormat::Rgba8Unorm, &vec![128; (w * h * 4) as usize]);
+/// let depth = vec![0.8f32; (w * h) as usize];
+/// let raw = texture(wgpu::TextureFormat::R32Float, bytemuck::cast_slice(&depth));
+/// // ... recorded into the host's encoder, with the host's own passes after it.
+/// let mut encoder = device.create_command_encoder(&Default::default());
+/// completer.encode(
+///     &mut encoder,
+///     FrameInput::Textures {
+///         rgb: &rgb.create_view(&Default::default()),
+///         srgb: false,
+///         depth: &raw.create_view(&Default::default()),
+///     },
+///     Some(&completed.create_view(&Default::default())),
+/// )?;
+/// // (a render pass sampling `completed` goes here)
+/// queue.submit([encoder.finish()]);
+///
+/// // Simple callers: one blocking call on bytes and metres.
+/// let out = completer.complete(&vec![128; (w * h * 3) as usize], &depth)?;
+/// assert_eq!(out.depth.len(), (w * h) as usize);
 /// # Ok(()) }
 /// ```
 pub struct DepthCompleter {
