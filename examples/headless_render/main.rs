@@ -37,7 +37,7 @@ struct Cli {
     #[arg(long, value_name = "FILE", conflicts_with = "camera")]
     intrinsics: Option<PathBuf>,
     /// Intrinsics as `fx fy cx cy` in pixels of the input image.
-    #[arg(long, num_args = 4, value_names = ["FX", "FY", "CX", "CY"])]
+    #[arg(long, num_args = 4, value_names = ["FX", "FY", "CX", "CY"], allow_negative_numbers = true)]
     camera: Option<Vec<f64>>,
     /// Size of the rendered image (default: twice the frame's width, the frame's height).
     #[arg(long, num_args = 2, value_names = ["W", "H"])]
