@@ -751,67 +751,16 @@ pub fn load_transcg_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::io::depth::write_png_u16;
+    use crate::eval::fixtures::{write_dreds_tree, write_transcg_tree};
     use crate::io::exr::write_exr;
-    use crate::io::image::{write_gray_png, write_rgb_png};
-    use crate::io::npy::write_npy_f32;
+    use crate::io::image::write_gray_png;
 
-    /// A DREDS-like split with one scene of two 8×4 frames; returns the root.
     fn dreds_tree(dir: &Path) -> PathBuf {
-        let root = dir.join("DREDS-CatKnown").join("test");
-        let scene = root.join("00001");
-        std::fs::create_dir_all(&scene).unwrap();
-        let (w, h) = (8u32, 4u32);
-        for frame in ["0000", "0001"] {
-            let base = scene.join(frame);
-            let p = |s: &str| PathBuf::from(format!("{}{s}", base.display()));
-            let rgb: Vec<u8> = (0..w * h * 3).map(|i| i as u8).collect();
-            write_rgb_png(&p("_color.png"), &RgbImage::new(w, h, rgb).unwrap(), &[]).unwrap();
-            // Raw depth: column x at 0.1·x m, with a hole (0), a negative value and a NaN.
-            let mut raw: Vec<f32> = (0..w * h).map(|i| 0.1 * (i % w) as f32).collect();
-            raw[1] = -0.5;
-            raw[2] = f32::NAN;
-            // B is channel 0 for OpenCV; R and G are decoys here (DREDS files repeat depth).
-            let decoy = vec![9.0f32; (w * h) as usize];
-            write_exr(
-                &p("_simDepthImage.exr"),
-                w,
-                h,
-                &[("R", &decoy), ("G", &decoy), ("B", &raw)],
-                &[],
-            )
-            .unwrap();
-            let gt: Vec<f32> = (0..w * h).map(|i| 1.0 + (i / w) as f32).collect();
-            write_exr(
-                &p("_depth_120.exr"),
-                w,
-                h,
-                &[("R", &gt), ("G", &gt), ("B", &gt)],
-                &[],
-            )
-            .unwrap();
-            // Instance ids / 255: column 0-1 id 1 (transparent), 2-3 id 2 (specular),
-            // 4-5 id 3 (diffuse), 6-7 background 255.
-            let ids: Vec<f32> = (0..w * h)
-                .map(|i| [1.0, 1.0, 2.0, 2.0, 3.0, 3.0, 255.0, 255.0][(i % w) as usize] / 255.0)
-                .collect();
-            write_exr(
-                &p("_mask.exr"),
-                w,
-                h,
-                &[("R", &ids), ("G", &ids), ("B", &ids)],
-                &[],
-            )
-            .unwrap();
-            std::fs::write(
-                p("_meta.txt"),
-                "1 3 obj_a bottle 1.0 2 1 0 0 0 0.1 0.2 0.3\n\
-                 2 4 obj_b mug 1.0 3 1 0 0 0 0 0 0\n\
-                 3 5 obj_c box 1.0 0 1 0 0 0 0 0 0\n",
-            )
-            .unwrap();
-        }
-        root
+        write_dreds_tree(dir).unwrap()
+    }
+
+    fn transcg_tree(dir: &Path) -> PathBuf {
+        write_transcg_tree(dir).unwrap()
     }
 
     #[test]
@@ -904,68 +853,6 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("no DREDS frames"), "{e}");
-    }
-
-    /// A TransCG-like tree: scenes 1 (test, one D435 and one L515 perspective) and 2 (train).
-    fn transcg_tree(dir: &Path) -> PathBuf {
-        let root = dir.join("transcg");
-        std::fs::create_dir_all(root.join("camera_intrinsics")).unwrap();
-        std::fs::write(
-            root.join("metadata.json"),
-            r#"{"total_scenes": 2, "perspective_num": 240, "train": [2], "test": [1],
-                "train_samples": 1, "test_samples": 2}"#,
-        )
-        .unwrap();
-        for (k, split, d435, l515) in [(1, "test", "[0]", "[3]"), (2, "train", "[5]", "[]")] {
-            let s = root.join(format!("scene{k}"));
-            std::fs::create_dir_all(&s).unwrap();
-            std::fs::write(
-                s.join("metadata.json"),
-                format!(
-                    r#"{{"type": "cluttered", "split": "{split}", "D435_valid_perspective_list": {d435},
-                        "L515_valid_perspective_list": {l515}}}"#
-                ),
-            )
-            .unwrap();
-        }
-        write_npy_f32(
-            &root.join("camera_intrinsics/1-camIntrinsics-D435.npy"),
-            &[3, 3],
-            &[912.0, 0.0, 640.0, 0.0, 911.0, 360.0, 0.0, 0.0, 1.0],
-            &[],
-        )
-        .unwrap();
-        // The later file name for the L515, to check both are found.
-        write_npy_f32(
-            &root.join("camera_intrinsics/camIntrinsics-L515.npy"),
-            &[3, 3],
-            &[600.0, 0.0, 640.0, 0.0, 600.0, 360.0, 0.0, 0.0, 1.0],
-            &[],
-        )
-        .unwrap();
-        // 12×8 frames, resized to 6×4 (every 2nd row and column).
-        let (w, h) = (12u32, 8u32);
-        for (p, c) in [("scene1/0", 1u32), ("scene1/3", 2), ("scene2/5", 1)] {
-            let d = root.join(p);
-            std::fs::create_dir_all(&d).unwrap();
-            let rgb: Vec<u8> = (0..w * h).flat_map(|i| [i as u8, 0, 255]).collect();
-            write_rgb_png(
-                &d.join(format!("rgb{c}.png")),
-                &RgbImage::new(w, h, rgb).unwrap(),
-                &[],
-            )
-            .unwrap();
-            // Depth units: column x holds 200·x (D435: 0.2·x m; L515: 0.05·x m).
-            let units: Vec<u16> = (0..w * h).map(|i| 200 * (i % w) as u16).collect();
-            write_png_u16(&d.join(format!("depth{c}.png")), w, h, &units, &[]).unwrap();
-            let gt: Vec<u16> = (0..w * h).map(|i| 1000 + 100 * (i / w) as u16).collect();
-            write_png_u16(&d.join(format!("depth{c}-gt.png")), w, h, &gt, &[]).unwrap();
-            let m: Vec<u8> = (0..w * h)
-                .map(|i| if i % w < 6 { 255 } else { 0 })
-                .collect();
-            write_gray_png(&d.join(format!("depth{c}-gt-mask.png")), w, h, &m, &[]).unwrap();
-        }
-        root
     }
 
     #[test]

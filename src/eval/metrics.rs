@@ -656,6 +656,56 @@ mod tests {
     }
 
     #[test]
+    fn transcg_threshold_and_epsilon_by_hand() {
+        // zero_mask is GT ≥ 0.01, inclusive: g = 0.01 counts, g = 0.0099 does not.
+        // With g = 0.01 the 1e-8 is not lost in float32 (ulp(0.01) ≈ 9.3e-10):
+        // p = 0.02 → |p−g| = 0.01, REL = 0.01/(0.01 + 1e-8) = 0.999999, not 1.
+        let (p, g) = ([0.02f32, 5.0], [0.01f32, 0.0099]);
+        let r = transcg_image_metrics(&p, &g, &[true, true]);
+        assert_eq!(r.pixels, 1);
+        let o = r.official.unwrap();
+        let g32 = 0.01f32;
+        let want_rel = ((0.02f32 - g32).abs() / (g32 + TRANSCG_EPS)) as f64;
+        assert!(want_rel < 0.999_999_5 && want_rel > 0.999_998, "{want_rel}");
+        assert_eq!(o.rel, want_rel);
+        assert!(close(o.mae, 0.01) && close(o.rmse, 0.01));
+        // max(p/(g+1e-8), g/p) = 1.99999…: fails every δ.
+        assert_eq!((o.delta105, o.delta110, o.delta125), (0.0, 0.0, 0.0));
+        // DREDS has no epsilon and no 0.01 threshold: g = 0.0099 counts there.
+        let r = dreds_image_metrics(&p, &g, &[true, true]);
+        assert_eq!(r.pixels, 2);
+        assert_eq!(r.official.unwrap().rel, {
+            let a = (0.01f32 - 0.02).abs() / 0.01;
+            let b = (0.0099f32 - 5.0).abs() / 0.0099;
+            (a as f64 + b as f64) / 2.0
+        });
+    }
+
+    #[test]
+    fn images_are_averaged_not_pooled() {
+        // Image A: one pixel, |e| = 0.4 → MAE 0.4, RMSE 0.4. Image B: four pixels, |e| = 0,
+        // 0, 0, 0.2 → MAE 0.05, RMSE sqrt(0.04/4) = 0.1. Per image then averaged:
+        // MAE (0.4 + 0.05)/2 = 0.225, RMSE (0.4 + 0.1)/2 = 0.25 (pooled would be 0.12 and
+        // sqrt(0.2/5) = 0.2). δ1.05: A fails (1.4/1.0), B 3/4 → (0 + 75)/2 = 37.5 %.
+        for protocol in [Protocol::Dreds, Protocol::TransCg] {
+            let f: fn(&[f32], &[f32], &[bool]) -> ImageMetrics = match protocol {
+                Protocol::Dreds => dreds_image_metrics,
+                Protocol::TransCg => transcg_image_metrics,
+            };
+            let mut acc = Accumulator::new(protocol);
+            acc.add(&f(&[1.4], &[1.0], &[true]));
+            acc.add(&f(&[1.0, 1.0, 1.0, 1.2], &[1.0; 4], &[true; 4]));
+            let rep = acc.report();
+            assert_eq!(rep.official.images, 2);
+            let m = rep.official.metrics;
+            assert!(close(m.mae, 0.225), "{protocol}: {m:?}");
+            assert!(close(m.rmse, 0.25), "{protocol}: {m:?}");
+            assert!(close(m.delta105, 37.5), "{protocol}: {m:?}");
+            assert_eq!(rep.strict.metrics, m);
+        }
+    }
+
+    #[test]
     fn report_prints_the_paper_table() {
         let mut acc = Accumulator::new(Protocol::Dreds);
         acc.add(&dreds_image_metrics(

@@ -26,7 +26,9 @@
 //! println!("{report}");
 //! ```
 
+pub mod baseline;
 pub mod datasets;
+pub mod fixtures;
 pub mod metrics;
 
 use crate::error::{Error, Result};
