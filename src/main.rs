@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 use dcirnet::io::compare::{compare_files, write_heatmap};
 use dcirnet::io::DepthReadOptions;
+use dcirnet::model::input::DepthRange;
 use dcirnet::{context, GpuContext};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -12,8 +13,9 @@ mod cli;
 const EXIT_CODES: &str = "Exit codes:
   0  success (compare: every pixel within the tolerance)
   1  compare: some pixel over the tolerance
-  2  error: unreadable or invalid input, mismatched sizes, bad arguments, or a failed write
-     (one line on stderr naming the file; no partial output is left)";
+  2  error: unreadable or invalid input, mismatched sizes, bad arguments, a size beyond the
+     device's limits, weights for another configuration, or a failed write (one line on stderr
+     naming the file; no partial output is left); in a batch, some frame failed (one line each)";
 
 #[derive(Parser)]
 #[command(
@@ -31,20 +33,27 @@ struct Cli {
 enum Command {
     /// Lists the adapters, the chosen one, its kernel profile, features and limits.
     Info,
-    /// Completes one RGB-D frame: writes the completed depth as EXR (one float32 channel `Z`,
-    /// metres), optionally a preview PNG and a PLY point cloud.
+    /// Completes RGB-D frames: writes the completed depth as EXR (one float32 channel `Z`,
+    /// metres), optionally a preview PNG and a PLY point cloud. `--rgb` and `--depth` are one
+    /// frame's files, or both directories or (quoted) glob patterns for a batch: then `-o`,
+    /// `--preview` and `--ply` are directories, and files pair by name with the words
+    /// rgb/color/colour and depth removed (`rgb/0001.png` with `depth/0001.png`,
+    /// `scene1/*/rgb1.png` with `scene1/*/depth1.png`).
     #[command(after_help = EXIT_CODES)]
     Complete {
-        /// RGB image (PNG or JPEG, 8-bit).
+        /// RGB image (PNG or JPEG, 8-bit), or a directory or glob of them.
         #[arg(long, value_name = "RGB")]
         rgb: PathBuf,
-        /// Raw depth: 16-bit PNG (see --depth-scale), EXR (float metres) or .npy.
+        /// Raw depth: 16-bit PNG (see --depth-scale), EXR (float metres) or .npy; or a
+        /// directory or glob of them.
         #[arg(long, value_name = "DEPTH")]
         depth: PathBuf,
-        /// Output EXR.
-        #[arg(short = 'o', long = "output", value_name = "OUT.exr")]
+        /// Output EXR (a directory in a batch: DIR/<depth name>.exr).
+        #[arg(short = 'o', long = "output", value_name = "OUT")]
         output: PathBuf,
-        /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS or the bundled model.
+        /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS, else
+        /// assets/dcirnet-tiny.safetensors in the current directory, the crate, or next to the
+        /// executable.
         #[arg(long, value_name = "W")]
         weights: Option<PathBuf>,
         /// Run the network at H W (the result is resized back to the input's size).
@@ -56,10 +65,10 @@ enum Command {
         /// Raw depths outside [MIN, MAX] metres count as missing (TransCG: 0.3 1.5).
         #[arg(long, num_args = 2, value_names = ["MIN", "MAX"])]
         depth_range: Option<Vec<f32>>,
-        /// Colour-mapped raw and completed depth side by side.
+        /// Colour-mapped raw and completed depth side by side (a directory in a batch).
         #[arg(long, value_name = "PNG")]
         preview: Option<PathBuf>,
-        /// Point cloud of the completed depth (needs intrinsics).
+        /// Point cloud of the completed depth, needs intrinsics (a directory in a batch).
         #[arg(long, value_name = "PLY")]
         ply: Option<PathBuf>,
         /// Intrinsics as `fx fy cx cy` in pixels of the input image.
@@ -68,9 +77,50 @@ enum Command {
         /// Intrinsics from a TransCG camIntrinsics .npy (1280x720) or a JSON file.
         #[arg(long, value_name = "FILE")]
         intrinsics: Option<PathBuf>,
-        /// Replace existing outputs.
+        /// Replace existing outputs (a batch otherwise skips frames whose outputs exist).
         #[arg(long)]
         overwrite: bool,
+    },
+    /// Evaluates on a TransCG or DREDS tree by the protocols of architecture §14 (TransCG at
+    /// 240x320, DREDS at 224x224) and prints the official and strict tables (RMSE, REL, MAE in
+    /// metres; δ1.05, δ1.10, δ1.25 in %).
+    #[command(after_help = EXIT_CODES)]
+    Eval {
+        /// The dataset layout.
+        #[arg(long, value_enum)]
+        dataset: cli::eval::DatasetKind,
+        /// The dataset's root (TransCG: the folder of metadata.json; DREDS: a split folder
+        /// such as DREDS-CatKnown/test, or its parent with --split).
+        root: PathBuf,
+        /// TransCG: the split (default test). DREDS: use ROOT/<split>.
+        #[arg(long, value_enum)]
+        split: Option<cli::eval::SplitArg>,
+        /// Model weights for --method model (default as for `complete`).
+        #[arg(long, value_name = "W")]
+        weights: Option<PathBuf>,
+        /// model: the network; raw: the raw depth itself; fill: RGB-guided hole filling.
+        #[arg(long, value_enum, default_value = "model")]
+        method: cli::eval::Method,
+        /// Evaluate only the first N samples.
+        #[arg(long, value_name = "N")]
+        limit: Option<usize>,
+        /// Print 6 decimals for errors and 4 for δ (the paper's tables use 3 and 2).
+        #[arg(long)]
+        precise: bool,
+    },
+    /// Times the network: cold start (pipeline creation and first frame), per-stage GPU times
+    /// from timestamp queries, and the warm frame time.
+    #[command(after_help = EXIT_CODES)]
+    Bench {
+        /// Model weights (default as for `complete`).
+        #[arg(long, value_name = "W")]
+        weights: Option<PathBuf>,
+        /// Frame and network size.
+        #[arg(long, num_args = 2, value_names = ["H", "W"], default_values_t = [240, 320])]
+        size: Vec<usize>,
+        /// Warm runs (medians are over these).
+        #[arg(long, default_value_t = 10, value_name = "N")]
+        runs: usize,
     },
     /// Compares two depth maps (EXR, 16-bit PNG or .npy): max and mean absolute error, pixels
     /// over the tolerance, PSNR.
@@ -165,66 +215,18 @@ fn compare(
     Ok(c.within_tolerance())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_complete(
-    rgb: &Path,
-    depth: &Path,
-    output: &Path,
-    weights: Option<&Path>,
-    size: Option<&[usize]>,
-    depth_scale: f32,
-    depth_range: Option<&[f32]>,
-    preview: Option<&Path>,
-    ply: Option<&Path>,
-    camera: Option<&[f64]>,
-    intrinsics: Option<&Path>,
-    overwrite: bool,
-) -> dcirnet::Result<String> {
-    let range = match depth_range {
-        Some(&[min, max]) => dcirnet::model::input::DepthRange { min, max },
-        _ => dcirnet::model::input::DepthRange::ANY,
-    };
-    let image = dcirnet::io::image::read_rgb(rgb)?;
-    let k = match (camera, intrinsics) {
-        (Some(&[fx, fy, cx, cy]), _) => Some(dcirnet::io::intrinsics::Intrinsics {
-            fx,
-            fy,
-            cx,
-            cy,
-            width: image.width,
-            height: image.height,
-        }),
-        (_, Some(p)) if p.extension().is_some_and(|e| e == "npy") => {
-            let (w, h) = dcirnet::io::intrinsics::TRANSCG_RESOLUTION;
-            Some(
-                dcirnet::io::intrinsics::Intrinsics::read_npy(p, w, h)?
-                    .scaled_to(image.width, image.height),
-            )
-        }
-        (_, Some(p)) => Some(
-            dcirnet::io::intrinsics::Intrinsics::read_json(p)?.scaled_to(image.width, image.height),
-        ),
-        _ => None,
-    };
-    cli::complete::complete(&cli::complete::CompleteArgs {
-        rgb,
-        depth,
-        output,
-        weights,
-        size: size.map(|s| (s[0], s[1])),
-        depth_scale,
-        depth_range: range,
-        preview,
-        ply,
-        intrinsics: k,
-        overwrite,
-    })
+/// Prints `text` (already ending in a newline or not) on stdout.
+fn print(text: &str) -> ExitCode {
+    println!("{}", text.trim_end());
+    ExitCode::SUCCESS
 }
 
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Info => info().map(|()| ExitCode::SUCCESS),
+fn run(command: &Command) -> dcirnet::Result<ExitCode> {
+    Ok(match command {
+        Command::Info => {
+            info()?;
+            ExitCode::SUCCESS
+        }
         Command::Complete {
             rgb,
             depth,
@@ -238,34 +240,72 @@ fn main() -> ExitCode {
             camera,
             intrinsics,
             overwrite,
-        } => run_complete(
-            rgb,
-            depth,
-            output,
-            weights.as_deref(),
-            size.as_deref(),
-            *depth_scale,
-            depth_range.as_deref(),
-            preview.as_deref(),
-            ply.as_deref(),
-            camera.as_deref(),
-            intrinsics.as_deref(),
-            *overwrite,
-        )
-        .map(|line| {
-            println!("{line}");
-            ExitCode::SUCCESS
-        }),
+        } => {
+            let depth_range = match depth_range.as_deref() {
+                Some(&[min, max]) => DepthRange { min, max },
+                _ => DepthRange::ANY,
+            };
+            let outcome = cli::complete::complete(&cli::complete::CompleteArgs {
+                rgb,
+                depth,
+                output,
+                weights: weights.as_deref(),
+                size: size.as_deref().map(|s| (s[0], s[1])),
+                depth_scale: *depth_scale,
+                depth_range,
+                preview: preview.as_deref(),
+                ply: ply.as_deref(),
+                camera: cli::complete::CameraSpec::from_args(
+                    camera.as_deref(),
+                    intrinsics.as_deref(),
+                )?,
+                overwrite: *overwrite,
+            })?;
+            print(&outcome.summary);
+            ExitCode::from(if outcome.failed > 0 { 2 } else { 0 })
+        }
+        Command::Eval {
+            dataset,
+            root,
+            split,
+            weights,
+            method,
+            limit,
+            precise,
+        } => print(&cli::eval::eval(&cli::eval::EvalArgs {
+            dataset: *dataset,
+            root,
+            split: *split,
+            weights: weights.as_deref(),
+            method: *method,
+            limit: *limit,
+            precise: *precise,
+        })?),
+        Command::Bench {
+            weights,
+            size,
+            runs,
+        } => print(&cli::bench::bench(&cli::bench::BenchArgs {
+            weights: weights.as_deref(),
+            size: (size[0], size[1]),
+            runs: *runs,
+        })?),
         Command::Compare {
             a,
             b,
             tol,
             heatmap,
             depth_scale,
-        } => compare(a, b, *tol, heatmap.as_deref(), *depth_scale)
-            .map(|ok| ExitCode::from(if ok { 0 } else { 1 })),
-    };
-    match result {
+        } => {
+            let ok = compare(a, b, *tol, heatmap.as_deref(), *depth_scale)?;
+            ExitCode::from(if ok { 0 } else { 1 })
+        }
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(&cli.command) {
         Ok(code) => code,
         Err(e) => {
             // One line, whatever the underlying library's message looks like.

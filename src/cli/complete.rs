@@ -1,129 +1,278 @@
-//! `dcirnet complete`: one RGB-D frame in, completed depth out (EXR), with optional preview and
-//! point cloud. Every output is written atomically and never over an input.
+//! `dcirnet complete`: RGB-D frames in, completed depth out (EXR), with optional previews and
+//! point clouds. `--rgb` and `--depth` name one frame's files, or both name directories or glob
+//! patterns for a batch ([`crate::cli::batch`]). Every output is written atomically and never
+//! over an input; when one of a frame's outputs cannot be written, the outputs already written
+//! for that frame are removed, so a failed frame leaves nothing behind.
 
+use crate::cli::runner::FrameRunner;
+use crate::cli::weights::weights_path;
 use dcirnet::io::depth::{read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
 use dcirnet::io::image::read_rgb;
-use dcirnet::io::intrinsics::Intrinsics;
+use dcirnet::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use dcirnet::io::pointcloud::{write_point_cloud, PlyFormat};
 use dcirnet::io::preview::write_depth_preview;
 use dcirnet::model::input::DepthRange;
-use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, GpuContext, Result};
+use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 
-/// The bundled default model, looked up next to the working directory, then the crate.
-pub const DEFAULT_WEIGHTS: &str = "assets/dcirnet-tiny.safetensors";
+/// Where a frame's camera comes from.
+#[derive(Clone, Debug)]
+pub enum CameraSpec {
+    /// `--camera FX FY CX CY`, in pixels of each input frame.
+    PerFrame([f64; 4]),
+    /// `--intrinsics FILE`: a TransCG `.npy` (at 1280×720) or JSON file, scaled to each frame.
+    File(Intrinsics),
+}
+
+impl CameraSpec {
+    /// From the command line's `--camera` values or `--intrinsics` file (`None` when neither).
+    pub fn from_args(camera: Option<&[f64]>, file: Option<&Path>) -> Result<Option<Self>> {
+        Ok(match (camera, file) {
+            (Some(&[fx, fy, cx, cy]), _) => Some(CameraSpec::PerFrame([fx, fy, cx, cy])),
+            (Some(v), _) => {
+                return Err(Error::Shape(format!(
+                    "--camera takes 4 values (FX FY CX CY), got {}",
+                    v.len()
+                )))
+            }
+            (None, Some(p)) => Some(CameraSpec::File(Intrinsics::read(p, TRANSCG_RESOLUTION)?)),
+            (None, None) => None,
+        })
+    }
+
+    /// The intrinsics of a `width × height` frame.
+    pub fn for_frame(&self, width: u32, height: u32) -> Result<Intrinsics> {
+        let k = match self {
+            CameraSpec::PerFrame([fx, fy, cx, cy]) => Intrinsics {
+                fx: *fx,
+                fy: *fy,
+                cx: *cx,
+                cy: *cy,
+                width,
+                height,
+            },
+            CameraSpec::File(k) => k.scaled_to(width, height),
+        };
+        k.validate()
+            .map_err(|e| Error::Shape(format!("--camera: {e}")))?;
+        Ok(k)
+    }
+}
 
 /// What `complete` was asked to do.
 pub struct CompleteArgs<'a> {
+    /// An RGB image, or a directory or glob of them.
     pub rgb: &'a Path,
+    /// A raw depth map, or a directory or glob of them.
     pub depth: &'a Path,
+    /// The output EXR, or the output directory of a batch.
     pub output: &'a Path,
+    /// `--weights`.
     pub weights: Option<&'a Path>,
+    /// `--size H W`: the network size.
     pub size: Option<(usize, usize)>,
+    /// Units per metre of integer depth.
     pub depth_scale: f32,
+    /// Raw depths outside this range are missing.
     pub depth_range: DepthRange,
+    /// A preview PNG (a directory in a batch).
     pub preview: Option<&'a Path>,
+    /// A PLY point cloud (a directory in a batch).
     pub ply: Option<&'a Path>,
-    pub intrinsics: Option<Intrinsics>,
+    /// The camera, for `--ply`.
+    pub camera: Option<CameraSpec>,
+    /// Replace existing outputs.
     pub overwrite: bool,
 }
 
-/// The weights to use: the given file, `DCIRNET_WEIGHTS`, or the bundled default.
-pub fn weights_path(given: Option<&Path>) -> Result<PathBuf> {
-    if let Some(p) = given {
-        return Ok(p.to_path_buf());
-    }
-    if let Some(p) = std::env::var_os("DCIRNET_WEIGHTS") {
-        return Ok(PathBuf::from(p));
-    }
-    for base in [
-        PathBuf::from("."),
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")),
-    ] {
-        let p = base.join(DEFAULT_WEIGHTS);
-        if p.exists() {
-            return Ok(p);
-        }
-    }
-    Err(Error::File {
-        path: DEFAULT_WEIGHTS.into(),
-        reason: "no default model is bundled yet; pass --weights FILE (a dcirnet safetensors file)"
-            .into(),
-    })
+/// What a `complete` run did: a summary for stdout and how many frames failed.
+#[derive(Debug)]
+pub struct Outcome {
+    /// One or more lines for stdout.
+    pub summary: String,
+    /// Frames that failed (a batch reports each on stderr and goes on).
+    pub failed: usize,
 }
 
-/// Runs `complete`; returns a one-line summary.
-pub fn complete(args: &CompleteArgs) -> Result<String> {
-    for out in [Some(args.output), args.preview, args.ply]
-        .into_iter()
-        .flatten()
-    {
-        if out.exists() && !args.overwrite {
-            return Err(Error::File {
-                path: out.into(),
-                reason: "exists; pass --overwrite to replace it".into(),
-            });
+/// One frame's files: inputs, and the outputs to write (`None` for those not wanted).
+#[derive(Clone, Debug)]
+pub struct FrameFiles {
+    /// The RGB image.
+    pub rgb: PathBuf,
+    /// The raw depth.
+    pub depth: PathBuf,
+    /// The completed depth EXR.
+    pub output: Option<PathBuf>,
+    /// The preview PNG.
+    pub preview: Option<PathBuf>,
+    /// The point cloud.
+    pub ply: Option<PathBuf>,
+}
+
+impl FrameFiles {
+    /// The outputs this frame writes.
+    pub fn outputs(&self) -> impl Iterator<Item = &PathBuf> {
+        [&self.output, &self.preview, &self.ply]
+            .into_iter()
+            .flatten()
+    }
+}
+
+/// Checks what can be checked before any work: `--ply` has a camera, the depth range and
+/// network size make sense.
+pub fn check_args(args: &CompleteArgs) -> Result<()> {
+    if args.ply.is_some() && args.camera.is_none() {
+        return Err(Error::Shape(
+            "--ply needs intrinsics (--camera FX FY CX CY or --intrinsics FILE)".into(),
+        ));
+    }
+    let r = args.depth_range;
+    if !(r.min.is_finite() && r.max.is_finite() && r.min >= 0.0 && r.min <= r.max) {
+        return Err(Error::Shape(format!(
+            "--depth-range must be 0 ≤ MIN ≤ MAX (finite metres), got {} {}",
+            r.min, r.max
+        )));
+    }
+    if let Some((h, w)) = args.size {
+        if h == 0 || w == 0 {
+            return Err(Error::Shape(format!("--size {h} {w} is empty")));
         }
     }
-    let rgb = read_rgb(args.rgb)?;
+    Ok(())
+}
+
+/// An output path that cannot be written (a missing directory, a directory in the way), found
+/// before the network runs.
+pub fn check_output_path(path: &Path) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::file(path, "is a directory"));
+    }
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        return Err(Error::file(
+            path,
+            format!("the directory {} does not exist", dir.display()),
+        ));
+    }
+    Ok(())
+}
+
+/// Runs `complete`: one frame, or a batch when `--rgb` and `--depth` are directories or globs.
+pub fn complete(args: &CompleteArgs) -> Result<Outcome> {
+    check_args(args)?;
+    let (rgb_batch, depth_batch) = (
+        crate::cli::pairing::is_batch_input(args.rgb),
+        crate::cli::pairing::is_batch_input(args.depth),
+    );
+    match (rgb_batch, depth_batch) {
+        (false, false) => complete_one(args),
+        (true, true) => crate::cli::batch::complete_batch(args),
+        (true, false) => Err(Error::file(
+            args.depth,
+            "is one file but --rgb is a directory or glob; give both as files, or both as directories or globs",
+        )),
+        (false, true) => Err(Error::file(
+            args.rgb,
+            "is one file but --depth is a directory or glob; give both as files, or both as directories or globs",
+        )),
+    }
+}
+
+/// One frame: every output must be new unless `--overwrite`.
+fn complete_one(args: &CompleteArgs) -> Result<Outcome> {
+    let files = FrameFiles {
+        rgb: args.rgb.to_path_buf(),
+        depth: args.depth.to_path_buf(),
+        output: Some(args.output.to_path_buf()),
+        preview: args.preview.map(Path::to_path_buf),
+        ply: args.ply.map(Path::to_path_buf),
+    };
+    for out in files.outputs() {
+        if out.exists() && !args.overwrite {
+            return Err(Error::file(out, "exists; pass --overwrite to replace it"));
+        }
+        check_output_path(out)?;
+    }
+    let mut runner = FrameRunner::open(&weights_path(args.weights)?, args.size, args.depth_range)?;
+    let summary = complete_frame(&mut runner, &files, args)?;
+    Ok(Outcome { summary, failed: 0 })
+}
+
+/// Reads one frame, completes it and writes its outputs (all or none); returns a summary line.
+pub fn complete_frame(
+    runner: &mut FrameRunner,
+    files: &FrameFiles,
+    args: &CompleteArgs,
+) -> Result<String> {
+    let rgb = read_rgb(&files.rgb)?;
     let opts = DepthReadOptions {
         units_per_metre: args.depth_scale,
         ..Default::default()
     };
-    let raw = read_depth_with(args.depth, &opts)?;
-    if (rgb.width, rgb.height) != (raw.width, raw.height) {
-        return Err(Error::File {
-            path: args.depth.into(),
-            reason: format!(
+    let raw = read_depth_with(&files.depth, &opts)?;
+    if rgb.size() != raw.size() {
+        return Err(Error::file(
+            &files.depth,
+            format!(
                 "is {}x{} but the RGB image {} is {}x{}",
                 raw.width,
                 raw.height,
-                args.rgb.display(),
+                files.rgb.display(),
                 rgb.width,
                 rgb.height
             ),
-        });
+        ));
     }
-    let net = DcirNet::open(&weights_path(args.weights)?)?;
-    let ctx = GpuContext::new()?;
+    let camera = match (&files.ply, &args.camera) {
+        (Some(_), Some(c)) => Some(c.for_frame(rgb.width, rgb.height)?),
+        _ => None,
+    };
     let (h, w) = (raw.height as usize, raw.width as usize);
-    let mut options = CompleterOptions::new(h, w);
-    options.net_size = args.size;
-    options.depth_range = args.depth_range;
-    let completer = DepthCompleter::new(&ctx, &net, &options)?;
-    let out = completer.complete(&rgb.data, &raw.metres)?;
-    let completed = DepthMap::new(raw.width, raw.height, out.depth)?;
-    let inputs = [args.rgb, args.depth];
-    write_depth_exr(args.output, &completed, &inputs)?;
-    if let Some(p) = args.preview {
-        write_depth_preview(p, &raw, &completed, None, &inputs)?;
-    }
-    let mut summary = format!(
-        "{}: {}x{} completed at {}x{}",
-        args.output.display(),
-        w,
-        h,
-        options.net_size.unwrap_or((h, w)).1,
-        options.net_size.unwrap_or((h, w)).0
-    );
-    if let Some(p) = args.ply {
-        let k = args.intrinsics.as_ref().ok_or_else(|| {
-            Error::Shape("--ply needs intrinsics (--fx --fy --cx --cy or --intrinsics FILE)".into())
-        })?;
-        let clamped = DepthMap::new(
-            completed.width,
-            completed.height,
-            completed.metres.iter().map(|d| d.max(0.0)).collect(),
-        )?;
-        let n = write_point_cloud(
-            p,
-            &clamped,
-            k,
-            Some(&rgb),
-            PlyFormat::BinaryLittleEndian,
-            &inputs,
-        )?;
-        summary += &format!(", {n} points in {}", p.display());
+    let depth = runner.complete(h, w, &rgb.data, &raw.metres)?;
+    let completed = DepthMap::new(raw.width, raw.height, depth)?;
+    let (nh, nw) = runner.net_size().unwrap_or((h, w));
+    let mut summary = format!("{}: {w}x{h} completed at {nw}x{nh}", files.rgb.display());
+    let inputs = [files.rgb.as_path(), files.depth.as_path()];
+    let mut written: Vec<&Path> = Vec::new();
+    let result = (|| -> Result<()> {
+        if let Some(p) = &files.output {
+            write_depth_exr(p, &completed, &inputs)?;
+            written.push(p);
+            summary += &format!(" -> {}", p.display());
+        }
+        if let Some(p) = &files.preview {
+            write_depth_preview(p, &raw, &completed, None, &inputs)?;
+            written.push(p);
+            summary += &format!(", preview {}", p.display());
+        }
+        if let (Some(p), Some(k)) = (&files.ply, &camera) {
+            // Point clouds use the completed depth clamped at 0 (architecture §2).
+            let clamped = DepthMap::new(
+                completed.width,
+                completed.height,
+                completed.metres.iter().map(|d| d.max(0.0)).collect(),
+            )?;
+            let n = write_point_cloud(
+                p,
+                &clamped,
+                k,
+                Some(&rgb),
+                PlyFormat::BinaryLittleEndian,
+                &inputs,
+            )?;
+            written.push(p);
+            summary += &format!(", {n} points in {}", p.display());
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        for p in &written {
+            let _ = std::fs::remove_file(p);
+        }
+        return Err(e);
     }
     Ok(summary)
 }

@@ -1,0 +1,119 @@
+//! `dcirnet complete` on directories or glob patterns: pairs the inputs
+//! ([`crate::cli::pairing`]), then completes every pair with one model and one GPU context,
+//! reusing the prepared network while the frame size stays the same.
+//!
+//! Outputs: `-o DIR` gets `DIR/<name>.exr` for each pair, `<name>` being the depth map's
+//! relative name (so `depth/0001.png` → `DIR/0001.exr`, `scene1/*/depth1.png` →
+//! `DIR/0/depth1.exr`); `--preview DIR` and `--ply DIR` get `<name>.png` and `<name>.ply` the
+//! same way. Directories are created as needed, only once the pairing has succeeded.
+//!
+//! An output that exists is kept: a frame whose requested outputs all exist is skipped (and
+//! counted), one with some missing writes only those, unless `--overwrite`. A frame that fails
+//! (unreadable file, mismatched sizes, ...) is reported on stderr as one line naming its file,
+//! leaves no output, and the batch goes on; the command then exits with code 2.
+
+use crate::cli::complete::{check_output_path, complete_frame, CompleteArgs, FrameFiles, Outcome};
+use crate::cli::pairing::{pair_inputs, Pair};
+use crate::cli::progress;
+use crate::cli::runner::FrameRunner;
+use crate::cli::weights::weights_path;
+use dcirnet::{Error, Result};
+use std::path::{Path, PathBuf};
+
+/// `dir/<name>.<ext>`.
+fn output_in(dir: &Path, name: &Path, ext: &str) -> PathBuf {
+    let mut p = dir.join(name).into_os_string();
+    p.push(".");
+    p.push(ext);
+    PathBuf::from(p)
+}
+
+/// The outputs of `pair` that are to be written: all with `overwrite`, else the missing ones.
+fn frame_files(pair: &Pair, args: &CompleteArgs) -> FrameFiles {
+    let want = |dir: Option<&Path>, ext: &str| {
+        dir.map(|d| output_in(d, &pair.name, ext))
+            .filter(|p| args.overwrite || !p.exists())
+    };
+    FrameFiles {
+        rgb: pair.rgb.clone(),
+        depth: pair.depth.clone(),
+        output: want(Some(args.output), "exr"),
+        preview: want(args.preview, "png"),
+        ply: want(args.ply, "ply"),
+    }
+}
+
+fn create_dir(dir: &Path, flag: &str) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::file(
+            dir,
+            format!("is a file; in batch mode {flag} names a directory"),
+        ));
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))
+}
+
+/// An error line for a failed frame: the message, prefixed with the RGB file when the message
+/// names neither input.
+fn frame_error(files: &FrameFiles, e: &Error) -> String {
+    let msg = e.to_string().replace(['\n', '\r'], " ");
+    let named = [&files.rgb, &files.depth]
+        .iter()
+        .any(|p| msg.contains(&*p.to_string_lossy()));
+    if named {
+        format!("dcirnet: {msg}")
+    } else {
+        format!("dcirnet: {}: {msg}", files.rgb.display())
+    }
+}
+
+/// Runs the batch; see the module docs.
+pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
+    let pairs = pair_inputs(args.rgb, args.depth)?;
+    let weights = weights_path(args.weights)?;
+    create_dir(args.output, "-o")?;
+    if let Some(d) = args.preview {
+        create_dir(d, "--preview")?;
+    }
+    if let Some(d) = args.ply {
+        create_dir(d, "--ply")?;
+    }
+    let mut runner = FrameRunner::open(&weights, args.size, args.depth_range)?;
+    let bar = progress::bar(pairs.len(), "frames");
+    let (mut done, mut skipped, mut failed) = (0usize, 0usize, 0usize);
+    for pair in &pairs {
+        let files = frame_files(pair, args);
+        if files.outputs().next().is_none() {
+            skipped += 1;
+            bar.inc(1);
+            continue;
+        }
+        let result = files
+            .outputs()
+            .try_for_each(|p| {
+                let parent = p.parent().unwrap_or(Path::new("."));
+                std::fs::create_dir_all(parent).map_err(|e| {
+                    Error::file(parent, format!("cannot create the directory: {e}"))
+                })?;
+                check_output_path(p)
+            })
+            .and_then(|()| complete_frame(&mut runner, &files, args));
+        match result {
+            Ok(_) => done += 1,
+            Err(e) => {
+                failed += 1;
+                progress::message(&bar, &frame_error(&files, &e));
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let summary = format!(
+        "{} frames: {done} completed, {skipped} skipped (outputs exist; --overwrite replaces them), {failed} failed; outputs in {}; the network was prepared {} time(s)",
+        pairs.len(),
+        args.output.display(),
+        runner.prepared()
+    );
+    Ok(Outcome { summary, failed })
+}

@@ -1,0 +1,230 @@
+//! `dcirnet bench`: how long the network takes on this adapter. Reports the cold start (weights,
+//! context, preparation with pipeline creation, and the first frame, which includes the
+//! driver's shader compilation), per-stage GPU times from timestamp queries where the adapter
+//! has them (median over the runs), and the warm frame time (median, min, max over the runs).
+
+use crate::cli::weights::weights_path;
+use dcirnet::graph::timing::time_nodes;
+use dcirnet::wgpu;
+use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, FrameInput, GpuContext, Result};
+use std::path::Path;
+use std::time::Instant;
+
+/// What `bench` was asked to do.
+pub struct BenchArgs<'a> {
+    /// `--weights`.
+    pub weights: Option<&'a Path>,
+    /// The frame and network size (height, width).
+    pub size: (usize, usize),
+    /// Warm runs.
+    pub runs: usize,
+}
+
+/// The median of `v` (the mean of the two middle values for an even count).
+pub fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => s[n / 2],
+        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
+    }
+}
+
+/// The row a node's stage is reported in: the backbones' stages apart
+/// (`backbone rgb stage0`, ...), each fusion module, the decoder, the refinement, and the
+/// input and output resamples.
+pub fn stage_group(stage: &str) -> String {
+    if let Some((branch, rest)) = stage.split_once('.') {
+        let b = match branch {
+            "backbone_rgb_branch" => Some("backbone rgb"),
+            "backbone_xyz_branch" => Some("backbone xyz"),
+            _ => None,
+        };
+        if let Some(b) = b {
+            return format!("{b} {rest}");
+        }
+    }
+    match stage {
+        "decode_head_depth_restoration" => "decoder".into(),
+        other => other.to_string(),
+    }
+}
+
+/// Per-group sums of one run's node times (`stages[i]` is node `i`'s stage), groups in the
+/// order they first run.
+fn group_times(stages: &[&str], times: &[f64]) -> Vec<(String, f64)> {
+    let mut out: Vec<(String, f64)> = Vec::new();
+    for (stage, &t) in stages.iter().zip(times) {
+        let g = stage_group(stage);
+        match out.iter_mut().find(|(name, _)| *name == g) {
+            Some((_, sum)) => *sum += t,
+            None => out.push((g, t)),
+        }
+    }
+    out
+}
+
+fn ms(s: f64) -> String {
+    format!("{:.3} ms", s * 1e3)
+}
+
+/// A deterministic synthetic frame: an RGB gradient, depth 0.5-1.5 m with a hole in the middle.
+fn synthetic_frame(h: usize, w: usize) -> (Vec<u8>, Vec<f32>) {
+    let mut rgb = Vec::with_capacity(h * w * 3);
+    let mut depth = Vec::with_capacity(h * w);
+    for y in 0..h {
+        for x in 0..w {
+            rgb.extend([(x * 255 / w.max(1)) as u8, (y * 255 / h.max(1)) as u8, 128]);
+            let hole = (w / 3..2 * w / 3).contains(&x) && (h / 3..2 * h / 3).contains(&y);
+            depth.push(if hole {
+                0.0
+            } else {
+                0.5 + (x + y) as f32 / (w + h) as f32
+            });
+        }
+    }
+    (rgb, depth)
+}
+
+/// Runs the benchmark; returns the report.
+pub fn bench(args: &BenchArgs) -> Result<String> {
+    let (h, w) = args.size;
+    if args.runs == 0 {
+        return Err(Error::Shape("--runs must be at least 1".into()));
+    }
+    if h == 0 || w == 0 {
+        return Err(Error::Shape(format!("--size {h} {w} is empty")));
+    }
+    let path = weights_path(args.weights)?;
+    let t = Instant::now();
+    let net = DcirNet::open(&path)?;
+    let t_load = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let ctx = GpuContext::new()?;
+    let t_ctx = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::new(h, w))?;
+    let t_prep = t.elapsed().as_secs_f64();
+    let (rgb, depth) = synthetic_frame(h, w);
+    let t = Instant::now();
+    completer.complete(&rgb, &depth)?;
+    let t_first = t.elapsed().as_secs_f64();
+    let graph = completer.graph();
+    let mut out = format!(
+        "dcirnet bench: {w}x{h} frame and network (WxH), {} warm runs, weights {}\n\
+         adapter: {} ({} kernel profile)\n\
+         graph: {} nodes, {} dispatches, {} pipelines, {:.1} MB of GPU memory\n",
+        args.runs,
+        path.display(),
+        ctx.adapter_summary(),
+        ctx.profile(),
+        graph.nodes().len(),
+        graph.dispatch_count(),
+        graph.pipeline_count(),
+        graph.memory().total() as f64 / 1e6
+    );
+    out += "cold start:\n";
+    out += &format!("  load weights   {}\n", ms(t_load));
+    out += &format!("  GPU context    {}\n", ms(t_ctx));
+    out += &format!(
+        "  prepare        {} (graph, memory plan, weight upload, pipeline creation)\n",
+        ms(t_prep)
+    );
+    out += &format!(
+        "  first frame    {} (the driver's shader compilation included)\n",
+        ms(t_first)
+    );
+    out += &format!(
+        "  total          {}\n",
+        ms(t_load + t_ctx + t_prep + t_first)
+    );
+
+    let needed = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
+    if ctx.device().features().contains(needed) {
+        let stages: Vec<&str> = graph.nodes().iter().map(|n| n.stage.as_str()).collect();
+        let mut runs: Vec<Vec<(String, f64)>> = Vec::with_capacity(args.runs);
+        for _ in 0..args.runs {
+            runs.push(group_times(&stages, &time_nodes(&ctx, graph)?));
+        }
+        let medians: Vec<(String, f64)> = runs[0]
+            .iter()
+            .enumerate()
+            .map(|(k, (name, _))| {
+                let v: Vec<f64> = runs.iter().map(|r| r[k].1).collect();
+                (name.clone(), median(&v))
+            })
+            .collect();
+        let total: f64 = medians.iter().map(|(_, t)| t).sum();
+        out += &format!(
+            "per-stage GPU time (timestamp queries, one compute pass per node, median of {} runs):\n",
+            args.runs
+        );
+        for (name, t) in &medians {
+            out += &format!(
+                "  {name:<24} {:>12} {:>6.1} %\n",
+                ms(*t),
+                100.0 * t / total.max(f64::MIN_POSITIVE)
+            );
+        }
+        out += &format!("  {:<24} {:>12}\n", "sum of stages", ms(total));
+    } else {
+        out += "per-stage GPU time: unavailable (the adapter has no timestamp queries inside encoders); falling back to wall time below\n";
+    }
+
+    let mut graph_only = Vec::with_capacity(args.runs);
+    let mut frame = Vec::with_capacity(args.runs);
+    for _ in 0..args.runs {
+        completer.write_inputs(&rgb, &depth)?;
+        ctx.wait_idle()?;
+        let t = Instant::now();
+        let mut encoder = ctx.device().create_command_encoder(&Default::default());
+        completer.encode(&mut encoder, FrameInput::Buffers, None)?;
+        ctx.queue().submit([encoder.finish()]);
+        ctx.wait_idle()?;
+        graph_only.push(t.elapsed().as_secs_f64());
+        let t = Instant::now();
+        completer.complete(&rgb, &depth)?;
+        frame.push(t.elapsed().as_secs_f64());
+    }
+    let range = |v: &[f64]| {
+        let min = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        format!("median {}, min {}, max {}", ms(median(v)), ms(min), ms(max))
+    };
+    out += &format!("warm frame (wall time over {} runs):\n", args.runs);
+    out += &format!(
+        "  GPU work (one submit, wait)            {}\n",
+        range(&graph_only)
+    );
+    out += &format!(
+        "  end-to-end (upload, run, read back)    {}\n",
+        range(&frame)
+    );
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn medians_and_groups() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        assert_eq!(
+            stage_group("backbone_rgb_branch.stage2"),
+            "backbone rgb stage2"
+        );
+        assert_eq!(
+            stage_group("backbone_xyz_branch.patch_embed"),
+            "backbone xyz patch_embed"
+        );
+        assert_eq!(stage_group("decode_head_depth_restoration"), "decoder");
+        assert_eq!(stage_group("fusion_3"), "fusion_3");
+        assert_eq!(stage_group("refine"), "refine");
+        assert_eq!(stage_group("input"), "input");
+    }
+}
