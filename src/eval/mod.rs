@@ -1,5 +1,6 @@
-//! Evaluation: the metrics of the DREDS and TransCG protocols (official and strict variants)
-//! and the readers of the two dataset layouts.
+//! Evaluation: the metrics of the DREDS and TransCG protocols (official and strict variants),
+//! the readers of the two dataset layouts ([`datasets`]), a classical hole-filling baseline
+//! ([`baseline`]) and small synthetic trees in both layouts ([`fixtures`]).
 //!
 //! [`evaluate`] takes `(prediction, sample)` pairs, a prediction being the network's output at
 //! the sample's size, and returns both variants' tables; its [`Report`] prints as the paper's
