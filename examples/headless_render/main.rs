@@ -30,7 +30,7 @@ struct Cli {
     /// Raw depth: 16-bit PNG (1000 units per metre), EXR (float metres) or .npy.
     #[arg(long, value_name = "DEPTH")]
     depth: PathBuf,
-    /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS.
+    /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS or the bundled model.
     #[arg(long, value_name = "W")]
     weights: Option<PathBuf>,
     /// Intrinsics from a TransCG camIntrinsics .npy (1280x720) or a JSON file.
@@ -54,12 +54,12 @@ fn main() -> ExitCode {
         (_, Some(p)) => Camera::File(p),
         _ => Camera::DredsSim,
     };
-    let Some(weights) = cli
-        .weights
-        .or_else(|| std::env::var_os("DCIRNET_WEIGHTS").map(PathBuf::from))
-    else {
-        eprintln!("error: pass --weights FILE (a dcirnet safetensors file) or set DCIRNET_WEIGHTS");
-        return ExitCode::from(2);
+    let weights = match dcirnet::model::default_weights::weights_path(cli.weights.as_deref()) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
     };
     let args = Args {
         rgb: cli.rgb,

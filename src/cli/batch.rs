@@ -16,7 +16,7 @@ use crate::cli::complete::{check_output_path, complete_frame, CompleteArgs, Fram
 use crate::cli::pairing::{pair_inputs, Pair};
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
-use crate::cli::weights::weights_path;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 

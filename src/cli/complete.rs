@@ -5,7 +5,7 @@
 //! for that frame are removed, so a failed frame leaves nothing behind.
 
 use crate::cli::runner::FrameRunner;
-use crate::cli::weights::weights_path;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::io::depth::{read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
 use dcirnet::io::image::read_rgb;
 use dcirnet::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};

@@ -5,7 +5,7 @@
 
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
-use crate::cli::weights::weights_path;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::eval::baseline::{fill_depth, FillOptions};
 use dcirnet::eval::datasets::{
     DredsDataset, DredsOptions, Sample, Split, TransCgDataset, TransCgOptions,

@@ -8,4 +8,3 @@ pub mod eval;
 pub mod pairing;
 pub mod progress;
 pub mod runner;
-pub mod weights;

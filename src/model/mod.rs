@@ -5,6 +5,7 @@ pub mod backbone;
 pub mod config;
 pub mod convs;
 pub mod dcirnet;
+pub mod default_weights;
 pub mod decoder;
 pub mod fusion;
 pub mod input;
