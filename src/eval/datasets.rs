@@ -480,7 +480,8 @@ pub enum Split {
 }
 
 impl Split {
-    fn key(self) -> &'static str {
+    /// `train` or `test`: the key in TransCG's `metadata.json` and a scene's `split`.
+    pub fn key(self) -> &'static str {
         match self {
             Split::Train => "train",
             Split::Test => "test",
