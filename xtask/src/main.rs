@@ -10,12 +10,17 @@
 //!   time of the fusion modules, the decoder and the refinement on random weights.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
+//! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
+//!   [--threads T]`: a deterministic synthetic RGB-D dataset (tabletop scenes with transparent,
+//!   specular and diffuse objects, D435-like raw depth) in the TransCG layout; `synth --sample
+//!   DIR` writes the README's sample frame, `synth --preview PNG` a contact sheet.
 
 mod bench_backbone;
 mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod parity;
+mod synth;
 
 use dcirnet::model::WeightStore;
 use rand::{Rng, SeedableRng};
@@ -25,6 +30,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
+        Some("synth") => synth::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -35,7 +41,8 @@ fn main() {
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv|heads [...] | cargo xtask parity [...]"
+            "usage: cargo xtask bench gemm|backbone|conv|heads [...] | cargo xtask parity [...] \
+             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
                 .to_string(),
         ),
     };
@@ -55,12 +62,23 @@ pub fn flag<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
 
 /// Parses `HxW`.
 pub fn parse_size(s: &str) -> Result<(usize, usize), String> {
-    let (h, w) = s
+    parse_pair(s, "HxW", "height", "width")
+}
+
+/// Parses two numbers joined by `x` (`form` such as `WxH`; `first` and `second` name them in
+/// errors).
+pub fn parse_pair(
+    s: &str,
+    form: &str,
+    first: &str,
+    second: &str,
+) -> Result<(usize, usize), String> {
+    let (a, b) = s
         .split_once('x')
-        .ok_or_else(|| format!("size '{s}' is not HxW"))?;
+        .ok_or_else(|| format!("size '{s}' is not {form}"))?;
     Ok((
-        h.parse().map_err(|_| format!("bad height in '{s}'"))?,
-        w.parse().map_err(|_| format!("bad width in '{s}'"))?,
+        a.parse().map_err(|_| format!("bad {first} in '{s}'"))?,
+        b.parse().map_err(|_| format!("bad {second} in '{s}'"))?,
     ))
 }
 
