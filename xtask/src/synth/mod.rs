@@ -4,7 +4,7 @@
 //!
 //! ```text
 //! cargo xtask synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite] [--threads T]
-//! cargo xtask synth --sample DIR
+//! cargo xtask synth --sample DIR [--preview PNG]
 //! cargo xtask synth --preview PNG [--seed S] [--frames N]
 //! ```
 //!
@@ -60,6 +60,8 @@ pub const PERSPECTIVES: usize = 10;
 
 /// The seed of `--sample`.
 const SAMPLE_SEED: u64 = 20_250_611;
+/// The pixels each of the sample's (at least two) transparent objects must cover.
+const SAMPLE_MIN_PIXELS: usize = 1500;
 
 /// What to generate.
 #[derive(Clone, Debug, PartialEq)]
@@ -433,9 +435,9 @@ fn sample_frame() -> Result<(Frame, Camera), String> {
                 counts[o as usize] += 1;
             }
         }
-        let shown = counts.iter().filter(|&&c| c >= 600).count();
+        let shown = counts.iter().filter(|&&c| c >= SAMPLE_MIN_PIXELS).count();
         let vessel_shown = scene.objects.iter().zip(&counts).any(|(o, &c)| {
-            c >= 600
+            c >= SAMPLE_MIN_PIXELS
                 && o.code() == CODE_TRANSPARENT
                 && matches!(o.shape, Shape::Cup | Shape::Bottle)
         });
@@ -446,10 +448,13 @@ fn sample_frame() -> Result<(Frame, Camera), String> {
     Err("no sample scene among the first 1000 of the sample seed".into())
 }
 
-/// Writes the README sample frame into `dir`.
-pub fn write_sample(dir: &Path) -> Result<(), String> {
+/// Writes the README sample frame into `dir`, and its panels into `preview` if given.
+pub fn write_sample(dir: &Path, preview: Option<&Path>) -> Result<(), String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: cannot create: {e}", dir.display()))?;
     let (f, cam) = sample_frame()?;
+    if let Some(p) = preview {
+        write_rgb_png(p, &panels(&f)?, &[]).map_err(err)?;
+    }
     let names = ["rgb.png", "depth.png", "depth-gt.png", "depth-gt-mask.png"];
     write_maps(dir, names, &f)?;
     let (fx, fy, cx, cy) = scene::pinhole(cam.width, cam.height);
@@ -510,14 +515,15 @@ fn number<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> Resu
 }
 
 /// `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
-/// [--threads T]`, `synth --sample DIR` or `synth --preview PNG [--seed S] [--frames N]`.
+/// [--threads T]`, `synth --sample DIR [--preview PNG]` or `synth --preview PNG [--seed S] [--frames N]`.
 pub fn run(args: &[String]) -> Result<(), String> {
+    let preview = crate::flag(args, "--preview").map(Path::new);
     if let Some(dir) = crate::flag(args, "--sample") {
-        return write_sample(Path::new(dir));
+        return write_sample(Path::new(dir), preview);
     }
-    if let Some(png) = crate::flag(args, "--preview") {
+    if let Some(png) = preview {
         let frames = number(args, "--frames", 4)?;
-        return write_preview(Path::new(png), number(args, "--seed", 1)?, frames);
+        return write_preview(png, number(args, "--seed", 1)?, frames);
     }
     let out = crate::flag(args, "--out").ok_or(
         "usage: cargo xtask synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] \

@@ -170,7 +170,8 @@ fn the_sample_is_a_cluttered_scene_with_glass() {
         .count();
     assert!(glass > 1200, "{glass} transparent pixels");
     let dir = tempfile::tempdir().unwrap();
-    write_sample(dir.path()).unwrap();
+    write_sample(dir.path(), Some(&dir.path().join("panels.png"))).unwrap();
+    assert!(dir.path().join("panels.png").is_file());
     let k = dcirnet::io::intrinsics::Intrinsics::read_json(&dir.path().join("intrinsics.json"))
         .unwrap();
     assert_eq!((k.width, k.height), (320, 240));
