@@ -175,8 +175,8 @@ fn mask(f: &Frame) -> Vec<u8> {
         .collect()
 }
 
-/// Writes the four TransCG maps of `f` as `{prefix}{rgb,depth,depth-gt,depth-gt-mask}.png`
-/// (`names` gives the four file names).
+/// Writes the four TransCG maps of `f` into `dir`: RGB, raw depth, GT depth (uint16 mm) and
+/// the transparent mask, under the four `names`.
 fn write_maps(dir: &Path, names: [&str; 4], f: &Frame) -> Result<(), String> {
     let (w, h) = (f.width, f.height);
     let rgb = RgbImage::new(w, h, f.rgb.clone()).map_err(err)?;

@@ -3,8 +3,9 @@
 //! - Glass: the pattern passes through, so most pixels read **what lies behind** (the surface
 //!   the refracted ray reaches) or nothing — in connected blobs drawn from a smooth noise
 //!   field, per object — with the true surface only on some grazing rims and in small patches.
-//! - Metal: holes where a light's highlight saturates the IR image and in blobs; elsewhere
-//!   mostly correct, with spiky readings of the mirror image's depth.
+//! - Metal: holes where a light's highlight saturates the IR image and in blobs (larger where
+//!   it mirrors the surroundings); elsewhere mostly correct, with spiky readings of the mirror
+//!   image's depth.
 //! - Diffuse objects, the table and the wall: correct but for holes at grazing angles.
 //! - Everywhere: Gaussian noise of σ = 0.001·z² + 0.0004 m, shadow holes a few pixels wide on
 //!   the far side left of occluding edges, flying pixels on edges, a few random hole blobs,
@@ -95,7 +96,13 @@ pub fn simulate(f: &Frame, rng: &mut impl Rng) -> Vec<f32> {
                 CODE_SPECULAR => {
                     let b = &spec_blobs[o];
                     let v = field(b, x, y);
-                    if f.highlight[i] > 0.4 || v < b.hole {
+                    // A mirror of the bright surroundings saturates the IR image too.
+                    let hole = if f.mirror[i] > 0.0 {
+                        b.hole
+                    } else {
+                        b.hole + 0.25
+                    };
+                    if f.highlight[i] > 0.4 || v < hole {
                         0.0
                     } else if v < b.other && f.mirror[i] > 0.0 {
                         f.mirror[i]
@@ -168,5 +175,114 @@ fn edges(f: &Frame, raw: &mut [f32], px: f32, seed: u32, rng: &mut impl Rng) {
                 raw[if gt[i] > gt[j] { i } else { j }] = 0.0;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::scene::{CODE_BACKGROUND, CODE_DIFFUSE};
+    use rand::SeedableRng;
+
+    /// A 160×120 frame: table at 1.0 m; a glass square (object 1) at 0.8 m in columns 40..80
+    /// with the table behind at 1.0 m; a diffuse square (object 2) at 0.7 m in columns 100..140.
+    fn frame() -> Frame {
+        let (w, h) = (160usize, 120usize);
+        let n = w * h;
+        let mut f = Frame {
+            width: w as u32,
+            height: h as u32,
+            rgb: vec![0; 3 * n],
+            gt: vec![1.0; n],
+            material: vec![CODE_BACKGROUND; n],
+            object: vec![0; n],
+            facing: vec![0.9; n],
+            behind: vec![1.0; n],
+            mirror: vec![0.0; n],
+            highlight: vec![0.0; n],
+            raw: Vec::new(),
+        };
+        for y in 30..90 {
+            for x in 40..140 {
+                let i = y * w + x;
+                let glass = x < 80;
+                if glass || x >= 100 {
+                    f.gt[i] = if glass { 0.8 } else { 0.7 };
+                    f.material[i] = if glass {
+                        CODE_TRANSPARENT
+                    } else {
+                        CODE_DIFFUSE
+                    };
+                    f.object[i] = if glass { 1 } else { 2 };
+                }
+            }
+        }
+        f
+    }
+
+    #[test]
+    fn glass_reads_the_background_or_nothing_and_the_rest_is_right() {
+        let f = frame();
+        let raw = simulate(&f, &mut rand::rngs::SmallRng::seed_from_u64(4));
+        let w = 160;
+        let (mut zero, mut behind, mut surface) = (0, 0, 0);
+        for y in 31..89 {
+            for x in 41..79 {
+                let d = raw[y * w + x];
+                if d == 0.0 {
+                    zero += 1;
+                } else if (d - 1.0).abs() < 0.01 {
+                    behind += 1;
+                } else if (d - 0.8).abs() < 0.01 {
+                    surface += 1;
+                }
+            }
+        }
+        let total = (58 * 38) as f64;
+        assert!(zero as f64 > 0.1 * total, "holes {zero}");
+        assert!(behind as f64 > 0.1 * total, "background {behind}");
+        assert!(
+            ((zero + behind) as f64) > 0.5 * total,
+            "{zero} {behind} {surface}"
+        );
+        // The diffuse square and the table: mostly within 5 mm (noise σ ≈ 1.4 mm at 1 m).
+        let close = |x0: usize, x1: usize, z: f32| {
+            let mut k = 0;
+            for y in 35..85 {
+                for x in x0..x1 {
+                    k += ((raw[y * w + x] - z).abs() <= 0.005) as usize;
+                }
+            }
+            k as f64 / (50 * (x1 - x0)) as f64
+        };
+        assert!(close(105, 135, 0.7) > 0.9, "{}", close(105, 135, 0.7));
+        assert!(close(145, 158, 1.0) > 0.9, "{}", close(145, 158, 1.0));
+        // Quantised to millimetres.
+        assert!(raw
+            .iter()
+            .all(|&d| ((d * 1000.0).round() - d * 1000.0).abs() < 1e-3));
+    }
+
+    #[test]
+    fn shadow_holes_lie_left_of_occluding_edges() {
+        let f = frame();
+        let mut holes_left = 0;
+        let mut holes_right = 0;
+        for seed in 0..4 {
+            let raw = simulate(&f, &mut rand::rngs::SmallRng::seed_from_u64(seed));
+            for y in 35..85 {
+                // The diffuse square starts at column 100 (table to its left) and ends at 139.
+                holes_left += (raw[y * 160 + 99] == 0.0) as usize;
+                holes_right += (raw[y * 160 + 141] == 0.0) as usize;
+            }
+        }
+        assert!(
+            holes_left > 180,
+            "{holes_left} of 200 left-edge pixels are holes"
+        );
+        assert!(
+            holes_right < 40,
+            "{holes_right} of 200 right-edge pixels are holes"
+        );
     }
 }
