@@ -43,14 +43,7 @@ impl CameraSpec {
     /// The intrinsics of a `width × height` frame.
     pub fn for_frame(&self, width: u32, height: u32) -> Result<Intrinsics> {
         let k = match self {
-            CameraSpec::PerFrame([fx, fy, cx, cy]) => Intrinsics {
-                fx: *fx,
-                fy: *fy,
-                cx: *cx,
-                cy: *cy,
-                width,
-                height,
-            },
+            CameraSpec::PerFrame(k) => Intrinsics::from_pixels(*k, width, height),
             CameraSpec::File(k) => k.scaled_to(width, height),
         };
         k.validate()

@@ -46,6 +46,18 @@ pub struct Intrinsics {
 pub const TRANSCG_RESOLUTION: (u32, u32) = (1280, 720);
 
 impl Intrinsics {
+    /// `[fx, fy, cx, cy]` in pixels of a `width × height` image.
+    pub fn from_pixels([fx, fy, cx, cy]: [f64; 4], width: u32, height: u32) -> Self {
+        Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            width,
+            height,
+        }
+    }
+
     /// Checks that the focal lengths are positive and every value finite, the size non-zero.
     pub fn validate(&self) -> std::result::Result<(), String> {
         let vals = [self.fx, self.fy, self.cx, self.cy];

@@ -48,14 +48,7 @@ pub enum Camera {
 impl Camera {
     fn at(&self, width: u32, height: u32) -> Result<Intrinsics> {
         let k = match self {
-            Camera::Pixels([fx, fy, cx, cy]) => Intrinsics {
-                fx: *fx,
-                fy: *fy,
-                cx: *cx,
-                cy: *cy,
-                width,
-                height,
-            },
+            Camera::Pixels(k) => Intrinsics::from_pixels(*k, width, height),
             Camera::File(p) => Intrinsics::read(p, TRANSCG_RESOLUTION)?.scaled_to(width, height),
             Camera::DredsSim => Intrinsics::dreds_sim(width, height),
         };
