@@ -17,7 +17,10 @@ fn masked_rmse(pred: &[f32], gt: &[f32], mask: &[bool]) -> f64 {
             n += 1;
         }
     }
-    assert!(n > 1000, "the sample has only {n} transparent pixels with ground truth");
+    assert!(
+        n > 1000,
+        "the sample has only {n} transparent pixels with ground truth"
+    );
     (sum / n as f64).sqrt()
 }
 
@@ -47,18 +50,17 @@ fn main_job_on_the_bundled_sample_matches_the_reference() {
         .arg(&ply)
         .output()
         .unwrap();
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(preview.is_file() && ply.is_file());
 
     let got = read_depth(&out).unwrap();
     let want = read_depth(Path::new("tests/golden/sample_completed.exr")).unwrap();
     assert_eq!(got.size(), want.size());
     let err = dcirnet::cpu::max_rel_error(&got.metres, &want.metres);
-    assert!(err <= 1e-4, "max |gpu - ref| / max |ref| = {err:.3e} > 1e-4");
+    assert!(
+        err <= 1e-4,
+        "max |gpu - ref| / max |ref| = {err:.3e} > 1e-4"
+    );
 
     // The model is a trained one: on the transparent objects it is far closer to the ground
     // truth than the raw sensor depth is.

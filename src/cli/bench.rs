@@ -3,8 +3,8 @@
 //! driver's shader compilation), per-stage GPU times from timestamp queries where the adapter
 //! has them (median over the runs), and the warm frame time (median, min, max over the runs).
 
-use dcirnet::model::default_weights::weights_path;
 use dcirnet::graph::timing::time_nodes;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::wgpu;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, FrameInput, GpuContext, Result};
 use std::path::Path;

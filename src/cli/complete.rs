@@ -5,12 +5,12 @@
 //! for that frame are removed, so a failed frame leaves nothing behind.
 
 use crate::cli::runner::FrameRunner;
-use dcirnet::model::default_weights::weights_path;
 use dcirnet::io::depth::{read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
 use dcirnet::io::image::read_rgb;
 use dcirnet::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use dcirnet::io::pointcloud::{write_point_cloud, PlyFormat};
 use dcirnet::io::preview::write_depth_preview;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::model::input::DepthRange;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};

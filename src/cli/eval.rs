@@ -5,13 +5,13 @@
 
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
-use dcirnet::model::default_weights::weights_path;
 use dcirnet::eval::baseline::{fill_depth, FillOptions};
 use dcirnet::eval::datasets::{
     DredsDataset, DredsOptions, Sample, Split, TransCgDataset, TransCgOptions,
 };
 use dcirnet::eval::{evaluate_with, Protocol};
 use dcirnet::io::DepthMap;
+use dcirnet::model::default_weights::weights_path;
 use dcirnet::model::input::DepthRange;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};

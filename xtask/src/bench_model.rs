@@ -110,16 +110,32 @@ fn stage_group(stage: &str) -> String {
 }
 
 /// The reference's forward times: size → (first, median) seconds.
-fn bench_torch(weights: &Path, sizes: &str, runs: usize) -> Result<BTreeMap<String, (f64, f64)>, String> {
+fn bench_torch(
+    weights: &Path,
+    sizes: &str,
+    runs: usize,
+) -> Result<BTreeMap<String, (f64, f64)>, String> {
     let py = crate::parity::python();
     let out = Command::new(&py)
         .args(["xtask/reference/bench_ref.py", "--weights"])
         .arg(weights)
-        .args(["--sizes", sizes, "--runs", &runs.to_string(), "--threads", "2"])
+        .args([
+            "--sizes",
+            sizes,
+            "--runs",
+            &runs.to_string(),
+            "--threads",
+            "2",
+        ])
         .env("OMP_NUM_THREADS", "2")
         .env("OMP_WAIT_POLICY", "PASSIVE")
         .output()
-        .map_err(|e| format!("could not run {} ({e}); see xtask/reference/setup-torch.sh", py.display()))?;
+        .map_err(|e| {
+            format!(
+                "could not run {} ({e}); see xtask/reference/setup-torch.sh",
+                py.display()
+            )
+        })?;
     if !out.status.success() {
         return Err(format!(
             "bench_ref.py failed: {}",
@@ -128,9 +144,12 @@ fn bench_torch(weights: &Path, sizes: &str, runs: usize) -> Result<BTreeMap<Stri
     }
     let mut rows = BTreeMap::new();
     for line in String::from_utf8_lossy(&out.stdout).lines() {
-        let v: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| format!("bench_ref.py printed {line:?}: {e}"))?;
-        let num = |k: &str| v[k].as_f64().ok_or_else(|| format!("bench_ref.py: no {k} in {line}"));
+        let v: serde_json::Value = serde_json::from_str(line)
+            .map_err(|e| format!("bench_ref.py printed {line:?}: {e}"))?;
+        let num = |k: &str| {
+            v[k].as_f64()
+                .ok_or_else(|| format!("bench_ref.py: no {k} in {line}"))
+        };
         let size = v["size"].as_str().unwrap_or_default().to_string();
         rows.insert(size, (num("first_s")?, num("median_s")?));
     }
@@ -170,10 +189,16 @@ fn cold_start(weights: &Path, size: &str, cache: &Path) -> Result<[f64; 4], Stri
         .map_err(|e| e.to_string())?;
     let wall = t.elapsed().as_secs_f64();
     if !out.status.success() {
-        return Err(format!("cold-start child failed: {}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!(
+            "cold-start child failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let v: Vec<f64> = text.split_whitespace().filter_map(|s| s.parse().ok()).collect();
+    let v: Vec<f64> = text
+        .split_whitespace()
+        .filter_map(|s| s.parse().ok())
+        .collect();
     match v.as_slice() {
         [a, b, c] => Ok([wall, *a, *b, *c]),
         _ => Err(format!("cold-start child printed {text:?}")),
@@ -196,7 +221,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let cold = !args.iter().any(|a| a == "--no-cold-start");
 
     let ctx = GpuContext::new().map_err(e)?;
-    println!("adapter: {} / kernel profile {}", ctx.adapter_summary(), ctx.profile());
+    println!(
+        "adapter: {} / kernel profile {}",
+        ctx.adapter_summary(),
+        ctx.profile()
+    );
     let ceiling_before = crate::bench_gemm::gemm_rate(&ctx, 1024, 1024, 1024)?;
     println!("GEMM ceiling (1024^3) at the start: {ceiling_before:.2} GFLOP/s");
     let mut summary = Vec::new();
@@ -231,7 +260,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 m.weights as f64 / 1e6,
                 m.total() as f64 / 1e6
             );
-            println!("  {:>36} {:>10} {:>8} {:>9}", "stage (GPU timestamps)", "ms", "GFLOP", "GFLOP/s");
+            println!(
+                "  {:>36} {:>10} {:>8} {:>9}",
+                "stage (GPU timestamps)", "ms", "GFLOP", "GFLOP/s"
+            );
             let mut total = 0.0;
             for (stage, t, f) in &r.stages {
                 total += t;
@@ -257,7 +289,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         if cold {
             let size = format!("{}x{}", sizes.last().unwrap().0, sizes.last().unwrap().1);
-            let cache = std::env::temp_dir().join(format!("dcirnet-cold-{config}-{}", std::process::id()));
+            let cache =
+                std::env::temp_dir().join(format!("dcirnet-cold-{config}-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&cache);
             let empty = cold_start(&weights, &size, &cache)?;
             let warm = cold_start(&weights, &size, &cache)?;
