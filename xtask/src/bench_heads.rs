@@ -105,12 +105,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     println!(
         "config {cfg_name} at {h}x{w}, fpn concat {cat:?}; GEMM ceiling (1024^3, same run): {ceiling:.2} GFLOP/s"
     );
-    let mut stages: BTreeMap<String, (f64, u64)> = BTreeMap::new();
-    for (node, &t) in p.nodes().iter().zip(&times) {
-        let s = stages.entry(node.stage.clone()).or_default();
-        s.0 += t;
-        s.1 += node.flops;
-    }
+    let stages = crate::stage_totals(&p, &times);
     println!(
         "{:>44} {:>10} {:>8} {:>10}",
         "stage / node", "ms", "GFLOP", "GFLOP/s"

@@ -80,12 +80,7 @@ fn bench_engine(
     }
     let graph = completer.graph();
     let times = timing::time_nodes(ctx, graph).map_err(e)?;
-    let mut stages: BTreeMap<String, (f64, u64)> = BTreeMap::new();
-    for (node, &t) in graph.nodes().iter().zip(&times) {
-        let s = stages.entry(stage_group(&node.stage)).or_default();
-        s.0 += t;
-        s.1 += node.flops;
-    }
+    let stages = crate::stage_totals(graph, &times);
     Ok(EngineRow {
         build_s,
         first_s,
@@ -96,17 +91,6 @@ fn bench_engine(
         stages: stages.into_iter().map(|(k, (t, f))| (k, t, f)).collect(),
         memory: graph.memory(),
     })
-}
-
-/// Stage names grouped to the parts of Fig. 2: each branch's patch embedding and stages, the
-/// fusion modules, the decoder, the refinement, and the input/output resampling.
-fn stage_group(stage: &str) -> String {
-    let parts: Vec<&str> = stage.split('.').collect();
-    match parts.as_slice() {
-        [b, "layers", i, ..] if b.starts_with("backbone") => format!("{b}.layers.{i}"),
-        [first, ..] => first.to_string(),
-        [] => String::new(),
-    }
 }
 
 /// The reference's forward times: size → (first, median) seconds.

@@ -90,6 +90,20 @@ pub fn parse_pair(
     ))
 }
 
+/// GPU seconds and FLOPs per stage of `p`, from per-node `times` (in `p.nodes()` order).
+pub fn stage_totals(
+    p: &dcirnet::graph::PreparedGraph,
+    times: &[f64],
+) -> BTreeMap<String, (f64, u64)> {
+    let mut stages: BTreeMap<String, (f64, u64)> = BTreeMap::new();
+    for (node, &t) in p.nodes().iter().zip(times) {
+        let s = stages.entry(node.stage.clone()).or_default();
+        s.0 += t;
+        s.1 += node.flops;
+    }
+    stages
+}
+
 /// Seeded random weights of the given names and shapes: norms near 1, the rest small, so that
 /// activations stay finite through deep stacks (values do not matter for timing).
 pub fn random_weights(
