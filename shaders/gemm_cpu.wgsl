@@ -4,8 +4,8 @@
 // share rows or columns measured faster here than a linear numbering of blocks); for narrow C
 // (`p.col_blocks` < 4) it covers 16/col_blocks·TM rows x 16·col_blocks columns instead, so that
 // no lane idles on columns past N.
-// Flags: AVEC4 (K a multiple of 4: A read as vec4 along K), CVEC4 (N a multiple of 4), and the
-// epilogue flags. Defines: TM (rows per invocation).
+// Flags: AVEC4 (K a multiple of 4: A read as vec4 along K), CVEC4 (N a multiple of 4). Defines:
+// TM (rows per invocation). The epilogue is chosen by the parameters (snippet epilogue).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col): the K loop runs over the
 // taps, and inside a tap over the input channels, so each row's source pixel is found once per
 // tap; with AVEC4 the channels are read as vec4. RESAMPLE (with IM2COL): the input is read
@@ -124,16 +124,27 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
         }
 #endif
     }
+    // The raw sums are stored first and the epilogue then runs over the block in a loop: unrolled
+    // TM·4 times it would multiply the body that the driver compiles (GELU's erf alone is a dozen
+    // operations) for no speed, as it runs once per output.
 #for I in 0..TM
     if (row0 + ${I}u < p.m) {
-        let row = row0 + ${I}u;
 #for J in 0..4
-        store4(row, col0 + ${J}u * 4u, acc${I}_${J});
+        store4(row0 + ${I}u, col0 + ${J}u * 4u, acc${I}_${J});
 #endfor
     }
 #endfor
+    if (has_epilogue()) {
+        let rows = min(${TM}u, p.m - row0);
+        for (var i = 0u; i < rows; i++) {
+            for (var j = 0u; j < 16u; j += 4u) {
+                finish4(row0 + i, col0 + j);
+            }
+        }
+    }
 }
 
+// C[row, col..col + 4] = v (+ C's value when accumulating), for the columns inside C.
 fn store4(row: u32, col: u32, v: vec4<f32>) {
     if (col >= p.n) {
         return;
@@ -144,7 +155,7 @@ fn store4(row: u32, col: u32, v: vec4<f32>) {
     if (p.accum != 0u) {
         x += c[i];
     }
-    c[i] = epilogue4(x, row, col);
+    c[i] = x;
 #else
     let base = row * p.n + col;
     for (var j = 0u; j < 4u; j++) {
@@ -153,7 +164,25 @@ fn store4(row: u32, col: u32, v: vec4<f32>) {
             if (p.accum != 0u) {
                 x += c[base + j];
             }
-            c[base + j] = epilogue(x, row, col + j);
+            c[base + j] = x;
+        }
+    }
+#endif
+}
+
+// Applies the epilogue to C[row, col..col + 4] in place, for the columns inside C.
+fn finish4(row: u32, col: u32) {
+    if (col >= p.n) {
+        return;
+    }
+#ifdef CVEC4
+    let i = (row * p.n + col) / 4u;
+    c[i] = epilogue4(c[i], row, col);
+#else
+    let base = row * p.n + col;
+    for (var j = 0u; j < 4u; j++) {
+        if (col + j < p.n) {
+            c[base + j] = epilogue(c[base + j], row, col + j);
         }
     }
 #endif

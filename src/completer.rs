@@ -4,7 +4,7 @@
 
 use crate::context::{GpuContext, KernelProfile};
 use crate::error::{Error, Result};
-use crate::graph::{Graph, Layout, PreparedGraph, TensorId};
+use crate::graph::{Graph, Layout, PreparedGraph, TensorId, WarmUpEvent, WarmUpStep};
 use crate::model::input::DepthRange;
 use crate::model::DcirNet;
 use crate::ops::prepare_input::prepare_input;
@@ -284,6 +284,27 @@ impl DepthCompleter {
             options: options.clone(),
             textures,
         })
+    }
+
+    /// Compiles every kernel ahead of the first frame, calling `progress` as each one starts and
+    /// ends (see [`PreparedGraph::warm_up`]). Optional: without it the first frame compiles
+    /// them, with no sign of life. On lavapipe with an empty shader cache this is where the first
+    /// run's time goes; a host can show how many of how many are done.
+    ///
+    /// ```no_run
+    /// # fn main() -> dcirnet::Result<()> {
+    /// # let ctx = dcirnet::GpuContext::new()?;
+    /// # let net = dcirnet::DcirNet::open("assets/dcirnet-tiny.safetensors".as_ref())?;
+    /// let completer = dcirnet::DepthCompleter::new(&ctx, &net, &dcirnet::CompleterOptions::new(240, 320))?;
+    /// completer.warm_up(|event| {
+    ///     if let dcirnet::graph::WarmUpEvent::Done(step) = event {
+    ///         eprintln!("compiling GPU kernels {}/{}", step.done, step.total);
+    ///     }
+    /// })?;
+    /// # Ok(()) }
+    /// ```
+    pub fn warm_up(&self, progress: impl FnMut(WarmUpEvent<'_>)) -> Result<Vec<WarmUpStep>> {
+        self.graph.warm_up(&self.ctx, progress)
     }
 
     /// The prepared graph (memory plan, pipeline count, nodes for timing).

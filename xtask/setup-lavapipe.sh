@@ -4,11 +4,15 @@
 # run 3-7x faster than bookworm's Mesa 22); elsewhere it installs the distribution's packages.
 # Idempotent; needs root (or sudo).
 set -euo pipefail
-SUDO=""; [[ $(id -u) -ne 0 ]] && SUDO=sudo
 icd() { ls /usr/share/vulkan/icd.d/lvp_icd*.json 2>/dev/null | head -n1; }
 if [[ -n "$(icd)" && -z "${DCIRNET_REINSTALL_LAVAPIPE:-}" ]]; then
   echo "lavapipe already installed: $(icd)"
   exit 0
+fi
+SUDO=""
+if [[ $(id -u) -ne 0 ]]; then
+  command -v sudo >/dev/null || { echo "setup-lavapipe: run this as root (sudo is not installed)" >&2; exit 1; }
+  SUDO=sudo
 fi
 if ! command -v apt-get >/dev/null; then
   echo "setup-lavapipe: no apt-get here; install your distribution's Mesa Vulkan drivers (lavapipe)" >&2

@@ -1,6 +1,11 @@
 // The GEMM epilogue, applied to each output before it is stored: bias, an activation (exact
-// GELU, ReLU or SiLU), then a residual add (out = act(a·b + bias) + residual). Flags: BIAS, one
-// of GELU / RELU / SILU, RESIDUAL; with CVEC4 the residual is read as vec4 (n a multiple of 4).
+// GELU, ReLU or SiLU), then a residual add (out = act(a·b + bias) + residual). Which of these a
+// dispatch applies is in its parameters (`p.bias`, `p.act`, `p.residual`), not in the variant,
+// so that one compiled GEMM body serves every epilogue: on drivers that compile each pipeline at
+// first use (lavapipe: tens of seconds per unrolled GEMM body) that is the difference between a
+// handful of heavy pipelines and one per epilogue. The bias and residual bindings are always
+// declared; a dispatch without them binds another read-only tensor there, never read. With CVEC4
+// the residual is read as vec4 (n a multiple of 4).
 // When `p.accum` is set the kernel adds the value already in C before the epilogue (a conv over
 // several inputs runs one dispatch per input, the last one with the epilogue).
 //
@@ -40,65 +45,77 @@ struct GemmParams {
     b_off: u32,
     // CPU profile: 16-column blocks of C per workgroup row (4, 2 or 1).
     col_blocks: u32,
+    // The epilogue: add the bias (non-zero), the activation (ACT_* below), add the residual
+    // (non-zero).
+    bias: u32,
+    act: u32,
+    residual: u32,
 }
 
+const ACT_NONE: u32 = 0u;
+const ACT_GELU: u32 = 1u;
+const ACT_RELU: u32 = 2u;
+const ACT_SILU: u32 = 3u;
+
 @group(0) @binding(0) var<uniform> p: GemmParams;
-#ifdef BIAS
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
-#endif
-#ifdef RESIDUAL
 #ifdef CVEC4
 @group(0) @binding(4) var<storage, read> residual: array<vec4<f32>>;
 #else
 @group(0) @binding(4) var<storage, read> residual: array<f32>;
 #endif
-#endif
+
+// Whether this dispatch applies anything after the product.
+fn has_epilogue() -> bool {
+    return p.bias != 0u || p.act != ACT_NONE || p.residual != 0u;
+}
 
 fn activate(x: f32) -> f32 {
-#ifdef GELU
-    return gelu(x);
-#else
-#ifdef RELU
-    return max(x, 0.0);
-#else
-#ifdef SILU
-    return x / (1.0 + exp(-x));
-#else
-    return x;
-#endif
-#endif
-#endif
+    switch p.act {
+        case ACT_GELU: {
+            return gelu(x);
+        }
+        case ACT_RELU: {
+            return max(x, 0.0);
+        }
+        case ACT_SILU: {
+            return x / (1.0 + exp(-x));
+        }
+        default: {
+            return x;
+        }
+    }
 }
 
 fn epilogue(acc: f32, row: u32, col: u32) -> f32 {
     var x = acc;
-#ifdef BIAS
-    x += bias[col];
-#endif
+    if (p.bias != 0u) {
+        x += bias[col];
+    }
     x = activate(x);
-#ifdef RESIDUAL
+    if (p.residual != 0u) {
 #ifdef CVEC4
-    x += residual[(row * p.n + col) / 4u][col % 4u];
+        x += residual[(row * p.n + col) / 4u][col % 4u];
 #else
-    x += residual[row * p.n + col];
+        x += residual[row * p.n + col];
 #endif
-#endif
+    }
     return x;
 }
 
 fn epilogue4(acc: vec4<f32>, row: u32, col: u32) -> vec4<f32> {
     var x = acc;
-#ifdef BIAS
-    x += vec4<f32>(bias[col], bias[col + 1u], bias[col + 2u], bias[col + 3u]);
-#endif
+    if (p.bias != 0u) {
+        x += vec4<f32>(bias[col], bias[col + 1u], bias[col + 2u], bias[col + 3u]);
+    }
     x = vec4<f32>(activate(x.x), activate(x.y), activate(x.z), activate(x.w));
-#ifdef RESIDUAL
+    if (p.residual != 0u) {
 #ifdef CVEC4
-    x += residual[(row * p.n + col) / 4u];
+        x += residual[(row * p.n + col) / 4u];
 #else
-    let r = row * p.n + col;
-    x += vec4<f32>(residual[r], residual[r + 1u], residual[r + 2u], residual[r + 3u]);
+        let r = row * p.n + col;
+        x += vec4<f32>(residual[r], residual[r + 1u], residual[r + 2u], residual[r + 3u]);
 #endif
-#endif
+    }
     return x;
 }

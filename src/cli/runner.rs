@@ -49,7 +49,9 @@ impl FrameRunner {
             let mut options = CompleterOptions::new(height, width);
             options.net_size = self.net_size;
             options.depth_range = self.depth_range;
-            self.current = Some(DepthCompleter::new(&self.ctx, &self.net, &options)?);
+            let completer = DepthCompleter::new(&self.ctx, &self.net, &options)?;
+            super::progress::warm_up_with_notice(&completer)?;
+            self.current = Some(completer);
             self.prepared += 1;
         }
         Ok(self.current.as_ref().expect("just prepared"))

@@ -223,9 +223,7 @@ async fn choose_adapter(
     let mut adapters = instance.enumerate_adapters(backends).await;
     if adapters.is_empty() {
         return Err(Error::NoAdapter(format!(
-            "no GPU adapter found (backends {backends:?}). Install a GPU driver, or Mesa's software \
-             Vulkan driver lavapipe (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers libvulkan1`) \
-             and select it with VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.json"
+            "no GPU adapter found (backends {backends:?}). {NO_VULKAN_ADVICE}"
         )));
     }
     if let Some(wanted) = name {
@@ -245,5 +243,59 @@ async fn choose_adapter(
             });
     }
     adapters.sort_by_key(|a| rank(&a.get_info()));
-    Ok(adapters.remove(0))
+    let best = adapters.remove(0);
+    if let Some(reason) = refusal(&best.get_info(), backends) {
+        return Err(Error::NoAdapter(reason));
+    }
+    Ok(best)
+}
+
+/// Why dcirnet will not run on `info` unless the user asked for that backend alone: Mesa's
+/// OpenGL software renderer (llvmpipe through GL) runs these compute shaders orders of magnitude
+/// slower than lavapipe (a 240×320 frame did not finish in 10 minutes), so picking it silently
+/// would look like a hang.
+fn refusal(info: &wgpu::AdapterInfo, backends: wgpu::Backends) -> Option<String> {
+    let software_gl =
+        info.backend == wgpu::Backend::Gl && info.device_type == wgpu::DeviceType::Cpu;
+    let forced = backends == wgpu::Backends::GL;
+    (software_gl && !forced).then(|| {
+        format!(
+            "the only adapter found is '{}', a software OpenGL renderer, too slow for dcirnet. \
+             {NO_VULKAN_ADVICE}; or set WGPU_BACKEND=gl to run on it anyway",
+            info.name
+        )
+    })
+}
+
+/// What to install when no usable adapter is found.
+const NO_VULKAN_ADVICE: &str = "Install a GPU driver, or Mesa's software Vulkan driver lavapipe \
+     (Debian/Ubuntu: `apt-get install mesa-vulkan-drivers libvulkan1`, or `bash \
+     xtask/setup-lavapipe.sh` in a checkout) and select it with \
+     VK_DRIVER_FILES=/usr/share/vulkan/icd.d/lvp_icd.json";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn adapter(backend: wgpu::Backend, device_type: wgpu::DeviceType) -> wgpu::AdapterInfo {
+        wgpu::AdapterInfo {
+            name: "llvmpipe (LLVM 15.0.6, 256 bits)".into(),
+            ..wgpu::AdapterInfo::new(device_type, backend)
+        }
+    }
+
+    #[test]
+    fn software_gl_is_refused_unless_asked_for_alone() {
+        let gl_cpu = adapter(wgpu::Backend::Gl, wgpu::DeviceType::Cpu);
+        let why = refusal(&gl_cpu, wgpu::Backends::all()).expect("refused");
+        assert!(
+            why.contains("lavapipe") && why.contains("WGPU_BACKEND=gl"),
+            "{why}"
+        );
+        assert!(refusal(&gl_cpu, wgpu::Backends::GL).is_none());
+        let lavapipe = adapter(wgpu::Backend::Vulkan, wgpu::DeviceType::Cpu);
+        assert!(refusal(&lavapipe, wgpu::Backends::all()).is_none());
+        let gl_gpu = adapter(wgpu::Backend::Gl, wgpu::DeviceType::IntegratedGpu);
+        assert!(refusal(&gl_gpu, wgpu::Backends::all()).is_none());
+    }
 }

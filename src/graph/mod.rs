@@ -11,11 +11,13 @@ mod plan;
 mod prepared;
 mod tensor;
 pub mod timing;
+mod warm_up;
 
 pub use dispatch::{grid, groups, Binding, Dispatch};
 pub use plan::{MemoryPlan, MemoryReport};
 pub use prepared::PreparedGraph;
 pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
+pub use warm_up::{WarmUpEvent, WarmUpStep};
 
 use crate::context::{BindingKind, KernelProfile};
 use crate::error::{Error, Result};

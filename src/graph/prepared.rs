@@ -5,6 +5,7 @@ use super::plan::{padded, MemoryPlan, MemoryReport};
 use super::{Graph, TensorId, TensorInfo, TensorKind};
 use crate::context::{GpuContext, Pipeline};
 use crate::error::{Error, Result};
+use crate::shader::KernelKey;
 use std::num::NonZeroU64;
 use std::sync::Arc;
 
@@ -20,6 +21,7 @@ struct PreparedDispatch {
     pipeline: Arc<Pipeline>,
     bind_group: wgpu::BindGroup,
     workgroups: [u32; 3],
+    kernel: KernelKey,
 }
 
 /// Per-node facts kept for reports and profiling.
@@ -278,6 +280,7 @@ impl PreparedGraph {
                     pipeline,
                     bind_group,
                     workgroups: d.workgroups,
+                    kernel: d.kernel.clone(),
                 });
             }
             nodes.push(NodeReport {
@@ -405,6 +408,27 @@ impl PreparedGraph {
             let [x, y, z] = d.workgroups;
             pass.dispatch_workgroups(x, y, z);
         }
+    }
+
+    /// The index of the first dispatch of each distinct pipeline, in run order.
+    pub(super) fn first_dispatch_of_each_pipeline(&self) -> Vec<usize> {
+        let mut seen = std::collections::HashSet::new();
+        (0..self.dispatches.len())
+            .filter(|&i| seen.insert(Arc::as_ptr(&self.dispatches[i].pipeline)))
+            .collect()
+    }
+
+    /// The kernel variant of dispatch `i`.
+    pub(super) fn dispatch_kernel(&self, i: usize) -> &KernelKey {
+        &self.dispatches[i].kernel
+    }
+
+    /// Records dispatch `i` with its bindings and parameters on a single workgroup.
+    pub(super) fn record_one_workgroup(&self, pass: &mut wgpu::ComputePass<'_>, i: usize) {
+        let d = &self.dispatches[i];
+        pass.set_pipeline(&d.pipeline.pipeline);
+        pass.set_bind_group(0, &d.bind_group, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
     }
 
     /// Records the nodes with a timestamp before the first and after each node into `queries`

@@ -487,9 +487,6 @@ pub fn conv2d_cat(
             },
             avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
             cvec4: n % 4 == 0,
-            bias: last && w.bias.is_some(),
-            act: if last { spec.act } else { Act::None },
-            residual: last && spec.residual.is_some(),
         };
         let params = GemmParams {
             m: m as u32,
@@ -512,18 +509,17 @@ pub fn conv2d_cat(
             scale_y: h as f32 / gh as f32,
             scale_x: wd as f32 / gw as f32,
             b_off: b_offs[i] as u32,
+            bias: last && w.bias.is_some(),
+            act: if last { spec.act } else { Act::None },
+            residual: last && spec.residual.is_some(),
         };
-        let mut d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
+        let d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
             .params_u32(&params.words())
             .read(1, inputs[i].tensor)
             .read(2, w.w);
-        if variant.bias {
-            d = d.read(3, w.bias.expect("bias"));
-        }
-        if variant.residual {
-            d = d.read(4, spec.residual.expect("residual"));
-        }
-        dispatches.push(d.write(5, out));
+        let bias = w.bias.filter(|_| params.bias);
+        let residual = spec.residual.filter(|_| params.residual);
+        dispatches.push(gemm::bind_epilogue(d, bias, residual, w.w).write(5, out));
     }
     let flops = 2 * (m * w.cout * w.kh * w.kw * w.cin()) as u64;
     g.push(label, dispatches, flops);

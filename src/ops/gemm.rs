@@ -113,12 +113,13 @@ impl Act {
     /// Every activation, for variant lists.
     pub const ALL: [Act; 4] = [Act::None, Act::Gelu, Act::Relu, Act::Silu];
 
-    fn flag(self) -> Option<&'static str> {
+    /// Its code in the GEMM parameters (`ACT_*` in `shaders/shared/epilogue.wgsl`).
+    fn code(self) -> u32 {
         match self {
-            Act::None => None,
-            Act::Gelu => Some("GELU"),
-            Act::Relu => Some("RELU"),
-            Act::Silu => Some("SILU"),
+            Act::None => 0,
+            Act::Gelu => 1,
+            Act::Relu => 2,
+            Act::Silu => 3,
         }
     }
 }
@@ -134,7 +135,9 @@ pub enum AMode {
     Resample,
 }
 
-/// One GEMM kernel variant: everything that goes into its defines.
+/// One GEMM kernel variant: everything that goes into its defines. The epilogue is not part of
+/// it: it travels in the parameters ([`GemmParams`]), so that every epilogue shares one compiled
+/// body.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct Variant {
     /// How A is read.
@@ -144,25 +147,14 @@ pub struct Variant {
     pub avec4: bool,
     /// C (and the residual) written as vec4 (CPU profile; N a multiple of 4).
     pub cvec4: bool,
-    /// A bias vector is added.
-    pub bias: bool,
-    /// The activation.
-    pub act: Act,
-    /// A residual tensor is added last.
-    pub residual: bool,
 }
 
 impl Variant {
     /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();
-        d.flag_if("BIAS", self.bias)
-            .flag_if("RESIDUAL", self.residual)
-            .flag_if("IM2COL", self.a != AMode::Matrix)
+        d.flag_if("IM2COL", self.a != AMode::Matrix)
             .flag_if("RESAMPLE", self.a == AMode::Resample);
-        if let Some(f) = self.act.flag() {
-            d.flag(f);
-        }
         match profile {
             KernelProfile::Cpu => {
                 d.set("TM", CPU_TM as u32)
@@ -218,6 +210,12 @@ pub struct GemmParams {
     pub scale_x: f32,
     /// First B row of this dispatch's channels inside each tap.
     pub b_off: u32,
+    /// Add the bias (binding 3).
+    pub bias: bool,
+    /// The activation.
+    pub act: Act,
+    /// Add the residual (binding 4) last.
+    pub residual: bool,
 }
 
 impl GemmParams {
@@ -246,6 +244,9 @@ impl GemmParams {
             self.scale_x.to_bits(),
             self.b_off,
             col_blocks(self.n as usize) as u32,
+            self.bias as u32,
+            self.act.code(),
+            self.residual as u32,
         ]
     }
 }
@@ -274,49 +275,29 @@ pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
     }
 }
 
-/// The kernel variant for a GEMM of this shape and epilogue.
-pub fn kernel(
-    profile: KernelProfile,
-    k: usize,
-    n: usize,
-    bias: bool,
-    epilogue: &Epilogue,
-) -> KernelKey {
-    Variant {
-        a: AMode::Matrix,
-        avec4: k.is_multiple_of(4),
-        cvec4: n.is_multiple_of(4),
-        bias,
-        act: if epilogue.gelu { Act::Gelu } else { Act::None },
-        residual: epilogue.residual.is_some(),
-    }
-    .key(profile)
+/// Binds a GEMM dispatch's bias (slot 3) and residual (slot 4). A GEMM kernel always declares
+/// both; where a dispatch has none, `filler` (any tensor the dispatch reads) is bound instead
+/// and never read, its parameters saying so.
+pub fn bind_epilogue(
+    d: Dispatch,
+    bias: Option<TensorId>,
+    residual: Option<TensorId>,
+    filler: TensorId,
+) -> Dispatch {
+    d.read(3, bias.unwrap_or(filler))
+        .read(4, residual.unwrap_or(filler))
 }
 
-/// Every variant, for validation: all A modes, vec4 flags, bias, activations and residual.
+/// Every variant, for validation: all A modes and vec4 flags.
 pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
-    let mut v = Vec::new();
     let vec_flags: &[(bool, bool)] = match profile {
         KernelProfile::Cpu => &[(false, false), (false, true), (true, false), (true, true)],
         KernelProfile::Gpu => &[(false, false)],
     };
+    let mut v = Vec::new();
     for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
         for &(avec4, cvec4) in vec_flags {
-            for act in Act::ALL {
-                for bits in 0..4u32 {
-                    v.push(
-                        Variant {
-                            a,
-                            avec4,
-                            cvec4,
-                            bias: bits & 1 != 0,
-                            act,
-                            residual: bits & 2 != 0,
-                        }
-                        .key(profile),
-                    );
-                }
-            }
+            v.push(Variant { a, avec4, cvec4 }.key(profile));
         }
     }
     v
@@ -370,9 +351,6 @@ pub fn linear_act(
         a: AMode::Matrix,
         avec4: k.is_multiple_of(4),
         cvec4: w.n.is_multiple_of(4),
-        bias: w.bias.is_some(),
-        act,
-        residual: residual.is_some(),
     }
     .key(profile);
     let params = GemmParams {
@@ -380,19 +358,16 @@ pub fn linear_act(
         n: w.n as u32,
         k: k as u32,
         ldb: ldb as u32,
+        bias: w.bias.is_some(),
+        act,
+        residual: residual.is_some(),
         ..Default::default()
     };
-    let mut d = Dispatch::new(key, workgroups(profile, m, w.n))
+    let d = Dispatch::new(key, workgroups(profile, m, w.n))
         .params_u32(&params.words())
         .read(1, a)
         .read(2, w.w);
-    if let Some(b) = w.bias {
-        d = d.read(3, b);
-    }
-    if let Some(r) = residual {
-        d = d.read(4, r);
-    }
-    d = d.write(5, out);
+    let d = bind_epilogue(d, w.bias, residual, w.w).write(5, out);
     g.push(label, vec![d], 2 * (m * k * w.n) as u64);
     Ok(out)
 }

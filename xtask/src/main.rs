@@ -13,6 +13,10 @@
 //!   reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against the GEMM
 //!   ceiling, per-stage GPU times, pipelines, the memory plan, cold start with an empty and a
 //!   populated Mesa shader cache.
+//! - `pipelines [--configs tiny,paper] [--size HxW] [--profile cpu|gpu]`: the distinct
+//!   pipelines the whole network dispatches, with each one's first-dispatch time (the driver's
+//!   compile time under `MESA_SHADER_CACHE_DISABLE=true`).
+//! - `jit KEY...`: the driver's compile time of single kernel variants (`gemm_cpu[AVEC4,TM=24]`).
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -25,7 +29,9 @@ mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_model;
+mod jit;
 mod parity;
+mod pipelines;
 mod synth;
 
 use dcirnet::model::WeightStore;
@@ -37,6 +43,8 @@ fn main() {
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
         Some("synth") => synth::run(&args[1..]),
+        Some("pipelines") => pipelines::run(&args[1..]),
+        Some("jit") => jit::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -49,7 +57,7 @@ fn main() {
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] \
+            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask pipelines [...] \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
                 .to_string(),
         ),

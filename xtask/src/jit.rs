@@ -1,0 +1,126 @@
+//! `jit KEY...`: the driver's compile time of single kernel variants, e.g.
+//! `MESA_SHADER_CACHE_DISABLE=true cargo xtask jit 'gemm_cpu[AVEC4,BIAS,CVEC4,TM=24]'`.
+//! Each variant is built with the bindings naga finds in it, bound to small zeroed buffers with
+//! zero parameters, and dispatched on one workgroup; the wall time of that first dispatch is the
+//! compile time on drivers that compile at first dispatch (lavapipe).
+
+use dcirnet::context::BindingKind;
+use dcirnet::shader::{Defines, KernelKey};
+use dcirnet::wgpu;
+use dcirnet::GpuContext;
+use std::time::Instant;
+
+/// Parses `shader[FLAG,NAME=VALUE,...]`.
+fn parse_key(s: &str) -> Result<KernelKey, String> {
+    let (name, rest) = s.split_once('[').unwrap_or((s, "]"));
+    let inner = rest
+        .strip_suffix(']')
+        .ok_or_else(|| format!("'{s}': missing ']'"))?;
+    let mut d = Defines::new();
+    for part in inner.split(',').filter(|p| !p.is_empty()) {
+        match part.split_once('=') {
+            Some((k, v)) => {
+                d.set(
+                    k,
+                    v.parse()
+                        .map_err(|_| format!("'{s}': bad value in {part}"))?,
+                );
+            }
+            None => {
+                d.flag(part);
+            }
+        }
+    }
+    let shader = dcirnet::shader::shader_names()
+        .into_iter()
+        .find(|n| *n == name)
+        .ok_or_else(|| format!("no shader named '{name}'"))?;
+    Ok(KernelKey::new(shader, d))
+}
+
+/// The bind-group signature of a validated module: its buffer globals in binding order.
+fn signature(module: &naga::Module) -> Vec<(u32, BindingKind)> {
+    let mut sig: Vec<(u32, BindingKind)> = module
+        .global_variables
+        .iter()
+        .filter_map(|(_, g)| {
+            let b = g.binding.as_ref()?;
+            let kind = match g.space {
+                naga::AddressSpace::Uniform => BindingKind::Uniform,
+                naga::AddressSpace::Storage { access } => {
+                    if access.contains(naga::StorageAccess::STORE) {
+                        BindingKind::Write
+                    } else {
+                        BindingKind::Read
+                    }
+                }
+                _ => return None,
+            };
+            Some((b.binding, kind))
+        })
+        .collect();
+    sig.sort();
+    sig
+}
+
+pub fn run(args: &[String]) -> Result<(), String> {
+    let ctx = GpuContext::new().map_err(|e| e.to_string())?;
+    let device = ctx.device();
+    println!("adapter: {}", ctx.adapter_summary());
+    for arg in args {
+        let key = parse_key(arg)?;
+        let module = key.validate()?;
+        let sig = signature(&module);
+        let t = Instant::now();
+        let pipeline = ctx
+            .pipelines()
+            .get(device, &key, &sig)
+            .map_err(|e| e.to_string())?;
+        let create = t.elapsed().as_secs_f64();
+        let buffers: Vec<wgpu::Buffer> = sig
+            .iter()
+            .map(|&(_, kind)| {
+                let usage = if kind == BindingKind::Uniform {
+                    wgpu::BufferUsages::UNIFORM
+                } else {
+                    wgpu::BufferUsages::STORAGE
+                };
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: None,
+                    size: 4096,
+                    usage,
+                    mapped_at_creation: false,
+                })
+            })
+            .collect();
+        let entries: Vec<wgpu::BindGroupEntry> = sig
+            .iter()
+            .zip(&buffers)
+            .map(|(&(binding, _), buffer)| wgpu::BindGroupEntry {
+                binding,
+                resource: buffer.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.layout,
+            entries: &entries,
+        });
+        let t = Instant::now();
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&pipeline.pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        ctx.queue().submit([encoder.finish()]);
+        ctx.wait_idle().map_err(|e| e.to_string())?;
+        println!(
+            "{key}: create {create:.2} s, first dispatch {:.2} s, WGSL {} lines",
+            t.elapsed().as_secs_f64(),
+            key.wgsl()?.lines().count()
+        );
+    }
+    Ok(())
+}
