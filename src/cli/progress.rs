@@ -5,6 +5,7 @@
 use dcirnet::graph::WarmUpEvent;
 use dcirnet::DepthCompleter;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
@@ -25,14 +26,28 @@ pub fn message(bar: &ProgressBar, line: &str) {
 }
 
 /// How long a kernel's first dispatch may take before the user is told that the driver is
-/// compiling: a warm driver cache answers in milliseconds, a cold one in seconds to minutes.
-const COMPILE_NOTICE_AFTER: Duration = Duration::from_secs(1);
+/// compiling: a warm driver cache answers in milliseconds (a second or two on a loaded machine),
+/// a cold one takes seconds for small kernels and minutes for the GEMM bodies on lavapipe.
+/// `DCIRNET_COMPILE_NOTICE_SECS` sets it (`off`: never).
+fn compile_notice_after() -> Option<Duration> {
+    match std::env::var("DCIRNET_COMPILE_NOTICE_SECS") {
+        Ok(v) if v.trim() == "off" => None,
+        Ok(v) => Some(Duration::from_secs_f64(v.trim().parse().unwrap_or(5.0))),
+        Err(_) => Some(Duration::from_secs(5)),
+    }
+}
+
+/// Set once the notice was printed: a batch that prepares several frame sizes says it once.
+static ANNOUNCED: AtomicBool = AtomicBool::new(false);
 
 /// Compiles `completer`'s kernels ahead of its first frame ([`DepthCompleter::warm_up`]) and,
-/// once one of them takes longer than [`COMPILE_NOTICE_AFTER`], says on stderr what is
+/// once one of them takes longer than [`compile_notice_after`], says on stderr what is
 /// happening and that it happens once, then shows `compiling GPU kernels k/N` (a bar on a
 /// terminal, one line per kernel otherwise).
 pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
+    let Some(after) = compile_notice_after() else {
+        return completer.warm_up(|_| {}).map(|_| ());
+    };
     struct State {
         started: Option<Instant>,
         total: usize,
@@ -48,7 +63,7 @@ pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
     });
     let wake = Condvar::new();
     let announce = |s: &mut State| {
-        if s.bar.is_none() {
+        if s.bar.is_none() && !ANNOUNCED.swap(true, Ordering::Relaxed) {
             eprintln!(
                 "dcirnet: the GPU driver is compiling dcirnet's {} kernels for {adapter}. This \
                  happens once per machine and driver version (the driver caches the result); \
@@ -68,7 +83,7 @@ pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
             while !s.finished {
                 let slow = s
                     .started
-                    .is_some_and(|t| t.elapsed() >= COMPILE_NOTICE_AFTER);
+                    .is_some_and(|t| t.elapsed() >= after);
                 if slow {
                     announce(&mut s);
                 }
@@ -87,7 +102,7 @@ pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
                 }
                 WarmUpEvent::Done(step) => {
                     s.started = None;
-                    if step.elapsed >= COMPILE_NOTICE_AFTER {
+                    if step.elapsed >= after {
                         announce(&mut s);
                     }
                     if let Some(b) = &s.bar {

@@ -6,7 +6,7 @@
 mod pipelines;
 mod profile;
 
-pub use pipelines::{BindingKind, BindingSignature, Pipeline, PipelineCache};
+pub use pipelines::{build as build_pipeline, BindingKind, BindingSignature, Pipeline, PipelineCache};
 pub use profile::KernelProfile;
 
 use crate::error::{Error, Result};
@@ -57,6 +57,9 @@ pub struct GpuContext {
     device: wgpu::Device,
     queue: wgpu::Queue,
     adapter_info: Option<wgpu::AdapterInfo>,
+    /// The adapter, when the context created the device itself (for a second device that
+    /// compiles kernels in parallel, [`GpuContext::compile_helper`]).
+    adapter: Option<wgpu::Adapter>,
     profile: KernelProfile,
     pipelines: Arc<PipelineCache>,
 }
@@ -96,7 +99,9 @@ impl GpuContext {
         let profile = options
             .profile
             .unwrap_or_else(|| KernelProfile::for_adapter(&info));
-        Ok(Self::assemble(device, queue, Some(info), profile))
+        let mut ctx = Self::assemble(device, queue, Some(info), profile);
+        ctx.adapter = Some(adapter);
+        Ok(ctx)
     }
 
     /// Wraps a device that a host application created. `profile` of `None` means
@@ -123,6 +128,7 @@ impl GpuContext {
             device,
             queue,
             adapter_info,
+            adapter: None,
             profile,
             pipelines: Arc::new(PipelineCache::default()),
         }
@@ -130,12 +136,46 @@ impl GpuContext {
 
     /// The same device and queue with another kernel profile and a pipeline cache of its own.
     pub fn with_profile(&self, profile: KernelProfile) -> Self {
-        Self::assemble(
+        let mut ctx = Self::assemble(
             self.device.clone(),
             self.queue.clone(),
             self.adapter_info.clone(),
             profile,
-        )
+        );
+        ctx.adapter = self.adapter.clone();
+        ctx
+    }
+
+    /// A second device on the same adapter for compiling kernels beside this one, where that
+    /// pays: Vulkan CPU adapters (lavapipe) compile each pipeline with LLVM on the queue thread
+    /// of its device at its first dispatch, one at a time, and share the results through Mesa's
+    /// on-disk shader cache, so a second device compiles on a second core and this device then
+    /// finds its kernels in the cache. `None` for host-provided devices, other adapters, one
+    /// core, a disabled Mesa cache (`MESA_SHADER_CACHE_DISABLE`), or `DCIRNET_PARALLEL_COMPILE=0`.
+    pub fn compile_helper(&self) -> Option<(wgpu::Device, wgpu::Queue)> {
+        let adapter = self.adapter.as_ref()?;
+        let info = self.adapter_info.as_ref()?;
+        let env_off = |name: &str, off: &[&str]| {
+            std::env::var(name)
+                .map(|v| off.contains(&v.trim().to_ascii_lowercase().as_str()))
+                .unwrap_or(false)
+        };
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if info.device_type != wgpu::DeviceType::Cpu
+            || info.backend != wgpu::Backend::Vulkan
+            || cores < 2
+            || env_off("MESA_SHADER_CACHE_DISABLE", &["1", "true", "yes"])
+            || env_off("DCIRNET_PARALLEL_COMPILE", &["0", "false", "no"])
+        {
+            return None;
+        }
+        pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("dcirnet/compile-helper"),
+            required_features: self.device.features(),
+            required_limits: self.device.limits(),
+            ..Default::default()
+        }))
+        .ok()
     }
 
     /// Features that dcirnet uses when the adapter has them (timestamps for profiling).

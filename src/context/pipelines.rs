@@ -75,7 +75,8 @@ impl PipelineCache {
     }
 }
 
-fn build(
+/// Builds the pipeline of `key` with `signature` on `device` (uncached).
+pub fn build(
     device: &wgpu::Device,
     key: &KernelKey,
     signature: &[(u32, BindingKind)],

@@ -3,7 +3,7 @@
 
 use super::plan::{padded, MemoryPlan, MemoryReport};
 use super::{Graph, TensorId, TensorInfo, TensorKind};
-use crate::context::{GpuContext, Pipeline};
+use crate::context::{BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
 use crate::shader::KernelKey;
 use std::num::NonZeroU64;
@@ -22,6 +22,8 @@ struct PreparedDispatch {
     bind_group: wgpu::BindGroup,
     workgroups: [u32; 3],
     kernel: KernelKey,
+    signature: BindingSignature,
+    params: Vec<u32>,
 }
 
 /// Per-node facts kept for reports and profiling.
@@ -281,6 +283,8 @@ impl PreparedGraph {
                     bind_group,
                     workgroups: d.workgroups,
                     kernel: d.kernel.clone(),
+                    signature: d.signature(),
+                    params: d.params.clone(),
                 });
             }
             nodes.push(NodeReport {
@@ -421,6 +425,12 @@ impl PreparedGraph {
     /// The kernel variant of dispatch `i`.
     pub(super) fn dispatch_kernel(&self, i: usize) -> &KernelKey {
         &self.dispatches[i].kernel
+    }
+
+    /// The binding signature and parameter words of dispatch `i`.
+    pub(super) fn dispatch_interface(&self, i: usize) -> (&BindingSignature, &[u32]) {
+        let d = &self.dispatches[i];
+        (&d.signature, &d.params)
     }
 
     /// Records dispatch `i` with its bindings and parameters on a single workgroup.

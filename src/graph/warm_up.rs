@@ -6,11 +6,14 @@
 //! no sign of life. [`PreparedGraph::warm_up`] dispatches each distinct pipeline once, on a single
 //! workgroup with the node's real bindings and parameters (so every access stays in bounds), and
 //! reports each one as it finishes. The dispatches only write intermediate and output tensors,
-//! which every real run rewrites, so results do not depend on whether a host warmed up.
+//! which every real run rewrites, so results do not depend on whether a host warmed up. Where the
+//! context can open a second device that compiles beside the first
+//! ([`GpuContext::compile_helper`]), about half of the kernels are compiled there, in parallel.
 
 use super::PreparedGraph;
-use crate::context::GpuContext;
+use crate::context::{build_pipeline, BindingKind, GpuContext};
 use crate::error::Result;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// One kernel compiled (or found in the driver's cache) during [`PreparedGraph::warm_up`].
@@ -51,42 +54,203 @@ impl PreparedGraph {
     pub fn warm_up(
         &self,
         ctx: &GpuContext,
-        mut progress: impl FnMut(WarmUpEvent<'_>),
+        progress: impl FnMut(WarmUpEvent<'_>),
     ) -> Result<Vec<WarmUpStep>> {
         let firsts = self.first_dispatch_of_each_pipeline();
-        let total = firsts.len();
-        let mut steps = Vec::with_capacity(total);
-        for (n, &i) in firsts.iter().enumerate() {
-            let kernel = self.dispatch_kernel(i).to_string();
-            progress(WarmUpEvent::Starting {
-                index: n,
-                total,
-                kernel: &kernel,
+        let mut report = Reporter {
+            progress,
+            total: firsts.len(),
+            steps: Vec::with_capacity(firsts.len()),
+        };
+        let helper = ctx.compile_helper();
+        let (mine, theirs) = match helper {
+            Some(_) => self.split_for_two(&firsts),
+            None => (firsts, Vec::new()),
+        };
+        let helped = std::thread::scope(|scope| -> Result<Vec<usize>> {
+            let (tx, rx) = mpsc::channel::<(usize, Duration)>();
+            let theirs = &theirs;
+            let worker = helper.map(|(device, queue)| {
+                scope.spawn(move || {
+                    for &i in theirs {
+                        let start = Instant::now();
+                        if self.compile_on(&device, &queue, i).is_err()
+                            || tx.send((i, start.elapsed())).is_err()
+                        {
+                            break;
+                        }
+                    }
+                    // Dropping the device lets Mesa finish writing its cache entries.
+                })
             });
-            let start = Instant::now();
-            let mut encoder =
-                ctx.device()
-                    .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                        label: Some("dcirnet/warm-up"),
-                    });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("dcirnet/warm-up"),
-                    timestamp_writes: None,
-                });
-                self.record_one_workgroup(&mut pass, i);
-            }
-            ctx.queue().submit([encoder.finish()]);
-            ctx.wait_idle()?;
-            let step = WarmUpStep {
-                done: n + 1,
-                total,
-                kernel,
-                elapsed: start.elapsed(),
+            let mut helped = Vec::new();
+            let mut take = |report: &mut Reporter<_>, wait: bool| {
+                while let Some((i, elapsed)) = if wait {
+                    rx.recv().ok()
+                } else {
+                    rx.try_recv().ok()
+                } {
+                    helped.push(i);
+                    report.done(self.dispatch_kernel(i).to_string(), elapsed);
+                }
             };
-            progress(WarmUpEvent::Done(&step));
-            steps.push(step);
+            for &i in &mine {
+                take(&mut report, false);
+                let kernel = self.dispatch_kernel(i).to_string();
+                report.starting(&kernel);
+                let elapsed = self.dispatch_once(ctx, i)?;
+                report.done(kernel, elapsed);
+            }
+            take(&mut report, true);
+            if let Some(w) = worker {
+                // A panic in the helper only loses its share, which is compiled below.
+                let _ = w.join();
+            }
+            Ok(helped)
+        })?;
+        // The helper's kernels are in the driver's disk cache now: load them on this device.
+        // Those it did not get to are compiled here, with progress.
+        for &i in &theirs {
+            if helped.contains(&i) {
+                self.dispatch_once(ctx, i)?;
+            } else {
+                let kernel = self.dispatch_kernel(i).to_string();
+                report.starting(&kernel);
+                let elapsed = self.dispatch_once(ctx, i)?;
+                report.done(kernel, elapsed);
+            }
         }
-        Ok(steps)
+        Ok(report.steps)
+    }
+
+    /// Splits `firsts` into this device's share and a helper's, longest first onto the less
+    /// loaded one, with the WGSL length as the estimate of compile time (the unrolled GEMM bodies
+    /// are both the longest and the slowest). Kernels with texture bindings stay here.
+    fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
+        let cost = |i: usize| self.dispatch_kernel(i).wgsl().map_or(0, |w| w.len());
+        let mut by_cost: Vec<(usize, usize)> = firsts.iter().map(|&i| (cost(i), i)).collect();
+        by_cost.sort_by(|a, b| b.cmp(a));
+        let (mut mine, mut theirs) = (Vec::new(), Vec::new());
+        let (mut mine_cost, mut theirs_cost) = (0, 0);
+        for (c, i) in by_cost {
+            let (sig, _) = self.dispatch_interface(i);
+            let buffers_only = sig
+                .iter()
+                .all(|&(_, k)| !matches!(k, BindingKind::Texture | BindingKind::StorageTextureR32));
+            if buffers_only && theirs_cost < mine_cost {
+                theirs.push(i);
+                theirs_cost += c;
+            } else {
+                mine.push(i);
+                mine_cost += c;
+            }
+        }
+        (mine, theirs)
+    }
+
+    /// Dispatches dispatch `i` on one workgroup on the graph's own device and waits.
+    fn dispatch_once(&self, ctx: &GpuContext, i: usize) -> Result<Duration> {
+        let start = Instant::now();
+        let mut encoder = ctx
+            .device()
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("dcirnet/warm-up"),
+            });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some("dcirnet/warm-up"),
+                timestamp_writes: None,
+            });
+            self.record_one_workgroup(&mut pass, i);
+        }
+        ctx.queue().submit([encoder.finish()]);
+        ctx.wait_idle()?;
+        Ok(start.elapsed())
+    }
+
+    /// Builds dispatch `i`'s pipeline on another device and dispatches it once on one workgroup,
+    /// with its real parameters and small zeroed buffers in place of its tensors (out-of-bounds
+    /// accesses are clamped by wgpu's bounds checks), so that the driver compiles it there.
+    fn compile_on(&self, device: &wgpu::Device, queue: &wgpu::Queue, i: usize) -> Result<()> {
+        let (signature, params) = self.dispatch_interface(i);
+        let pipeline = build_pipeline(device, self.dispatch_kernel(i), signature)?;
+        let mut uniform = vec![0u32; 64];
+        uniform[..params.len().min(64)].copy_from_slice(&params[..params.len().min(64)]);
+        let buffers: Vec<wgpu::Buffer> = signature
+            .iter()
+            .map(|&(_, kind)| {
+                let (usage, bytes) = match kind {
+                    BindingKind::Uniform => (wgpu::BufferUsages::UNIFORM, 256),
+                    _ => (wgpu::BufferUsages::STORAGE, 64 << 10),
+                };
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("dcirnet/compile-helper"),
+                    size: bytes,
+                    usage: usage | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
+            })
+            .collect();
+        for (&(_, kind), b) in signature.iter().zip(&buffers) {
+            if kind == BindingKind::Uniform {
+                queue.write_buffer(b, 0, bytemuck::cast_slice(&uniform));
+            }
+        }
+        let entries: Vec<wgpu::BindGroupEntry> = signature
+            .iter()
+            .zip(&buffers)
+            .map(|(&(binding, _), b)| wgpu::BindGroupEntry {
+                binding,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("dcirnet/compile-helper"),
+            layout: &pipeline.layout,
+            entries: &entries,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&pipeline.pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        queue.submit([encoder.finish()]);
+        device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| crate::error::Error::Gpu {
+                action: "compiling kernels on a second device".into(),
+                reason: e.to_string(),
+            })
+    }
+}
+
+/// Numbers the steps and forwards them to the caller's callback.
+struct Reporter<F> {
+    progress: F,
+    total: usize,
+    steps: Vec<WarmUpStep>,
+}
+
+impl<F: FnMut(WarmUpEvent<'_>)> Reporter<F> {
+    fn starting(&mut self, kernel: &str) {
+        (self.progress)(WarmUpEvent::Starting {
+            index: self.steps.len(),
+            total: self.total,
+            kernel,
+        });
+    }
+
+    fn done(&mut self, kernel: String, elapsed: Duration) {
+        let step = WarmUpStep {
+            done: self.steps.len() + 1,
+            total: self.total,
+            kernel,
+            elapsed,
+        };
+        (self.progress)(WarmUpEvent::Done(&step));
+        self.steps.push(step);
     }
 }
