@@ -33,12 +33,14 @@ struct Cli {
 enum Command {
     /// Lists the adapters, the chosen one, its kernel profile, features and limits.
     Info,
-    /// Completes RGB-D frames: writes the completed depth as EXR (one float32 channel `Z`,
-    /// metres), optionally a preview PNG and a PLY point cloud. `--rgb` and `--depth` are one
-    /// frame's files, or both directories or (quoted) glob patterns for a batch: then `-o`,
-    /// `--preview` and `--ply` are directories, and files pair by name with the words
-    /// rgb/color/colour and depth removed (`rgb/0001.png` with `depth/0001.png`,
-    /// `scene1/*/rgb1.png` with `scene1/*/depth1.png`).
+    /// Completes RGB-D frames: writes the completed depth as `-o`'s extension says (.exr: one
+    /// float32 channel `Y`, metres, what OpenCV reads; .png: 16-bit millimetres; .npy: float32
+    /// metres; invalid = 0), optionally a preview PNG and a PLY point cloud. `--rgb` and
+    /// `--depth` are one frame's files, or both directories or (quoted) glob patterns for a
+    /// batch: then `-o`, `--preview` and `--ply` are directories, and files pair by name with
+    /// the words rgb/color/colour and depth removed (`rgb/0001.png` with `depth/0001.png`,
+    /// `scene1/*/rgb1.png` with `scene1/*/depth1.png`). Every output path is checked before
+    /// any work: never an input or another output, an extension that fits its format.
     #[command(after_help = EXIT_CODES)]
     Complete {
         /// RGB image (PNG or JPEG, 8-bit), or a directory or glob of them.
@@ -48,9 +50,18 @@ enum Command {
         /// directory or glob of them.
         #[arg(long, value_name = "DEPTH")]
         depth: PathBuf,
-        /// Output EXR (a directory in a batch: DIR/<depth name>.exr).
+        /// Completed depth: OUT.exr, OUT.png or OUT.npy (a directory in a batch:
+        /// DIR/<depth name>.exr, or the extension of --format).
         #[arg(short = 'o', long = "output", value_name = "OUT")]
         output: PathBuf,
+        /// The depth format of a batch's outputs (default exr); for one frame it must match
+        /// -o's extension.
+        #[arg(long, value_enum, value_name = "FORMAT")]
+        format: Option<cli::complete::FormatArg>,
+        /// The EXR output's channel name: Y (default; what OpenCV reads) or Z (OpenEXR's depth
+        /// channel, for tools that look for it; OpenCV reads it as zeros).
+        #[arg(long, value_enum, ignore_case = true, value_name = "NAME")]
+        exr_channel: Option<cli::complete::ExrChannelArg>,
         /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS, else
         /// assets/dcirnet-tiny.safetensors in the current directory, the crate, or next to the
         /// executable.
@@ -59,7 +70,8 @@ enum Command {
         /// Run the network at H W (the result is resized back to the input's size).
         #[arg(long, num_args = 2, value_names = ["H", "W"])]
         size: Option<Vec<usize>>,
-        /// Units per metre of 16-bit PNG depth: 1000 (RealSense D4xx, TransCG), 4000 (L515).
+        /// Units per metre of 16-bit PNG depth, read and written: 1000 (millimetres: RealSense
+        /// D4xx, TransCG), 4000 (L515).
         #[arg(long, default_value_t = 1000.0, value_name = "UNITS")]
         depth_scale: f32,
         /// Raw depths outside [MIN, MAX] metres count as missing (TransCG: 0.3 1.5).
@@ -231,6 +243,8 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
             rgb,
             depth,
             output,
+            format,
+            exr_channel,
             weights,
             size,
             depth_scale,
@@ -249,6 +263,8 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
                 rgb,
                 depth,
                 output,
+                format: format.map(Into::into),
+                exr_channel: exr_channel.map(cli::complete::ExrChannelArg::name),
                 weights: weights.as_deref(),
                 size: size.as_deref().map(|s| (s[0], s[1])),
                 depth_scale: *depth_scale,

@@ -2,20 +2,27 @@
 //! ([`crate::cli::pairing`]), then completes every pair with one model and one GPU context,
 //! reusing the prepared network while the frame size stays the same.
 //!
-//! Outputs: `-o DIR` gets `DIR/<name>.exr` for each pair, `<name>` being the depth map's
-//! relative name (so `depth/0001.png` → `DIR/0001.exr`, `scene1/*/depth1.png` →
-//! `DIR/0/depth1.exr`); `--preview DIR` and `--ply DIR` get `<name>.png` and `<name>.ply` the
-//! same way. Directories are created as needed, only once the pairing has succeeded.
+//! Outputs: `-o DIR` gets `DIR/<name>.exr` for each pair (`.png` or `.npy` with `--format`),
+//! `<name>` being the depth map's relative name (so `depth/0001.png` → `DIR/0001.exr`,
+//! `scene1/*/depth1.png` → `DIR/0/depth1.exr`); `--preview DIR` and `--ply DIR` get
+//! `<name>.png` and `<name>.ply` the same way. Every frame's outputs are checked against every
+//! input and each other ([`crate::cli::outputs`]) before the network is loaded; directories are
+//! created as needed, only once that has succeeded.
 //!
 //! An output that exists is kept: a frame whose requested outputs all exist is skipped (and
 //! counted), one with some missing writes only those, unless `--overwrite`. A frame that fails
 //! (unreadable file, mismatched sizes, ...) is reported on stderr as one line naming its file,
 //! leaves no output, and the batch goes on; the command then exits with code 2.
 
-use crate::cli::complete::{check_output_path, complete_frame, CompleteArgs, FrameFiles, Outcome};
+use crate::cli::complete::{
+    complete_frame, depth_format, frame_inputs, frame_outputs, shared_inputs, CompleteArgs,
+    FrameFiles, Outcome,
+};
+use crate::cli::outputs::{prepare_outputs, Mode};
 use crate::cli::pairing::{pair_inputs, Pair};
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
+use dcirnet::io::depth_out::DepthOutKind;
 use dcirnet::model::default_weights::weights_path;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -28,19 +35,26 @@ fn output_in(dir: &Path, name: &Path, ext: &str) -> PathBuf {
     PathBuf::from(p)
 }
 
-/// The outputs of `pair` that are to be written: all with `overwrite`, else the missing ones.
-fn frame_files(pair: &Pair, args: &CompleteArgs) -> FrameFiles {
-    let want = |dir: Option<&Path>, ext: &str| {
-        dir.map(|d| output_in(d, &pair.name, ext))
-            .filter(|p| args.overwrite || !p.exists())
-    };
+/// Every output asked for `pair`, the depth with extension `depth_ext`.
+fn frame_files(pair: &Pair, args: &CompleteArgs, depth_ext: &str) -> FrameFiles {
+    let want = |dir: Option<&Path>, ext: &str| dir.map(|d| output_in(d, &pair.name, ext));
     FrameFiles {
         rgb: pair.rgb.clone(),
         depth: pair.depth.clone(),
-        output: want(Some(args.output), "exr"),
+        output: want(Some(args.output), depth_ext),
         preview: want(args.preview, "png"),
         ply: want(args.ply, "ply"),
     }
+}
+
+/// The outputs of `files` that are to be written: all with `overwrite`, else the missing ones.
+fn to_write(mut files: FrameFiles, overwrite: bool) -> FrameFiles {
+    for p in [&mut files.output, &mut files.preview, &mut files.ply] {
+        if !overwrite && p.as_ref().is_some_and(|p| p.exists()) {
+            *p = None;
+        }
+    }
+    files
 }
 
 fn create_dir(dir: &Path, flag: &str) -> Result<()> {
@@ -72,6 +86,19 @@ fn frame_error(files: &FrameFiles, e: &Error) -> String {
 pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
     let pairs = pair_inputs(args.rgb, args.depth)?;
     let weights = weights_path(args.weights)?;
+    let format = depth_format(args, args.format.unwrap_or(DepthOutKind::Exr))?;
+    let depth_ext = [format.kind().extension()];
+    let planned: Vec<FrameFiles> = pairs
+        .iter()
+        .map(|p| frame_files(p, args, depth_ext[0]))
+        .collect();
+    let mut inputs: Vec<_> = planned.iter().flat_map(frame_inputs).collect();
+    inputs.extend(shared_inputs(args, &weights));
+    let outputs: Vec<_> = planned
+        .iter()
+        .flat_map(|f| frame_outputs(f, &depth_ext))
+        .collect();
+    prepare_outputs(&inputs, &outputs, Mode::Batch)?;
     create_dir(args.output, "-o")?;
     if let Some(d) = args.preview {
         create_dir(d, "--preview")?;
@@ -82,8 +109,8 @@ pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
     let mut runner = FrameRunner::open(&weights, args.size, args.depth_range)?;
     let bar = progress::bar(pairs.len(), "frames");
     let (mut done, mut skipped, mut failed) = (0usize, 0usize, 0usize);
-    for pair in &pairs {
-        let files = frame_files(pair, args);
+    for files in planned {
+        let files = to_write(files, args.overwrite);
         if files.outputs().next().is_none() {
             skipped += 1;
             bar.inc(1);
@@ -93,14 +120,17 @@ pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
             .outputs()
             .try_for_each(|p| {
                 let parent = p.parent().unwrap_or(Path::new("."));
-                std::fs::create_dir_all(parent).map_err(|e| {
-                    Error::file(parent, format!("cannot create the directory: {e}"))
-                })?;
-                check_output_path(p)
+                std::fs::create_dir_all(parent)
+                    .map_err(|e| Error::file(parent, format!("cannot create the directory: {e}")))
             })
-            .and_then(|()| complete_frame(&mut runner, &files, args));
+            .and_then(|()| complete_frame(&mut runner, &files, args, &format));
         match result {
-            Ok(_) => done += 1,
+            Ok(frame) => {
+                done += 1;
+                for w in &frame.warnings {
+                    progress::message(&bar, &format!("dcirnet: {w}"));
+                }
+            }
             Err(e) => {
                 failed += 1;
                 progress::message(&bar, &frame_error(&files, &e));

@@ -1,11 +1,15 @@
-//! `dcirnet complete`: RGB-D frames in, completed depth out (EXR), with optional previews and
-//! point clouds. `--rgb` and `--depth` name one frame's files, or both name directories or glob
-//! patterns for a batch ([`crate::cli::batch`]). Every output is written atomically and never
-//! over an input; when one of a frame's outputs cannot be written, the outputs already written
-//! for that frame are removed, so a failed frame leaves nothing behind.
+//! `dcirnet complete`: RGB-D frames in, completed depth out (EXR, 16-bit PNG or .npy by the
+//! output's extension, [`dcirnet::io::depth_out`]), with optional previews and point clouds.
+//! `--rgb` and `--depth` name one frame's files, or both name directories or glob patterns for
+//! a batch ([`crate::cli::batch`]). Every output path is checked by one rule before any work
+//! ([`crate::cli::outputs`]), written atomically and never over an input; when one of a frame's
+//! outputs cannot be written, the outputs already written for that frame are removed, so a
+//! failed frame leaves nothing behind.
 
+use crate::cli::outputs::{prepare_outputs, Input, Mode, Output};
 use crate::cli::runner::FrameRunner;
-use dcirnet::io::depth::{read_depth_with, write_depth_exr, DepthMap, DepthReadOptions};
+use dcirnet::io::depth::{read_depth_with, DepthMap, DepthReadOptions};
+use dcirnet::io::depth_out::{write_completed_depth, DepthOutFormat, DepthOutKind};
 use dcirnet::io::image::read_rgb;
 use dcirnet::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use dcirnet::io::pointcloud::{write_point_cloud, PlyFormat};
@@ -21,7 +25,12 @@ pub enum CameraSpec {
     /// `--camera FX FY CX CY`, in pixels of each input frame.
     PerFrame([f64; 4]),
     /// `--intrinsics FILE`: a TransCG `.npy` (at 1280×720) or JSON file, scaled to each frame.
-    File(Intrinsics),
+    File {
+        /// The file (an input no output may replace).
+        path: PathBuf,
+        /// What it holds.
+        intrinsics: Intrinsics,
+    },
 }
 
 impl CameraSpec {
@@ -35,7 +44,10 @@ impl CameraSpec {
                     v.len()
                 )))
             }
-            (None, Some(p)) => Some(CameraSpec::File(Intrinsics::read(p, TRANSCG_RESOLUTION)?)),
+            (None, Some(p)) => Some(CameraSpec::File {
+                path: p.to_path_buf(),
+                intrinsics: Intrinsics::read(p, TRANSCG_RESOLUTION)?,
+            }),
             (None, None) => None,
         })
     }
@@ -44,11 +56,53 @@ impl CameraSpec {
     pub fn for_frame(&self, width: u32, height: u32) -> Result<Intrinsics> {
         let k = match self {
             CameraSpec::PerFrame(k) => Intrinsics::from_pixels(*k, width, height),
-            CameraSpec::File(k) => k.scaled_to(width, height),
+            CameraSpec::File { intrinsics, .. } => intrinsics.scaled_to(width, height),
         };
         k.validate()
             .map_err(|e| Error::Shape(format!("--camera: {e}")))?;
         Ok(k)
+    }
+}
+
+/// `--format`: the depth format of a batch's outputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    /// OpenEXR, one float32 channel (metres).
+    Exr,
+    /// 16-bit PNG, `--depth-scale` units per metre (millimetres by default).
+    Png,
+    /// NumPy float32 metres.
+    Npy,
+}
+
+impl From<FormatArg> for DepthOutKind {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::Exr => DepthOutKind::Exr,
+            FormatArg::Png => DepthOutKind::Png,
+            FormatArg::Npy => DepthOutKind::Npy,
+        }
+    }
+}
+
+/// `--exr-channel`: the name of the EXR output's one channel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExrChannelArg {
+    /// `Y`: what OpenCV reads (and writes) as a one-channel image; the default.
+    #[value(name = "Y")]
+    Y,
+    /// `Z`: OpenEXR's depth channel, for tools that look for it (OpenCV reads it as zeros).
+    #[value(name = "Z")]
+    Z,
+}
+
+impl ExrChannelArg {
+    /// The channel name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ExrChannelArg::Y => "Y",
+            ExrChannelArg::Z => "Z",
+        }
     }
 }
 
@@ -58,13 +112,19 @@ pub struct CompleteArgs<'a> {
     pub rgb: &'a Path,
     /// A raw depth map, or a directory or glob of them.
     pub depth: &'a Path,
-    /// The output EXR, or the output directory of a batch.
+    /// The completed depth (its extension names the format), or the output directory of a
+    /// batch.
     pub output: &'a Path,
+    /// `--format`: the depth format of a batch's outputs (default EXR); for one frame it must
+    /// match `output`'s extension.
+    pub format: Option<DepthOutKind>,
+    /// `--exr-channel`: the EXR output's channel name (default `Y`).
+    pub exr_channel: Option<&'a str>,
     /// `--weights`.
     pub weights: Option<&'a Path>,
     /// `--size H W`: the network size.
     pub size: Option<(usize, usize)>,
-    /// Units per metre of integer depth.
+    /// Units per metre of integer depth, read (16-bit PNG, uint16 .npy) and written (PNG).
     pub depth_scale: f32,
     /// Raw depths outside this range are missing.
     pub depth_range: DepthRange,
@@ -94,7 +154,7 @@ pub struct FrameFiles {
     pub rgb: PathBuf,
     /// The raw depth.
     pub depth: PathBuf,
-    /// The completed depth EXR.
+    /// The completed depth.
     pub output: Option<PathBuf>,
     /// The preview PNG.
     pub preview: Option<PathBuf>,
@@ -111,8 +171,8 @@ impl FrameFiles {
     }
 }
 
-/// Checks what can be checked before any work: `--ply` has a camera, the depth range and
-/// network size make sense.
+/// Checks what can be checked before any work: `--ply` has a camera, the depth range, depth
+/// scale and network size make sense.
 pub fn check_args(args: &CompleteArgs) -> Result<()> {
     if args.ply.is_some() && args.camera.is_none() {
         return Err(Error::Shape(
@@ -131,26 +191,83 @@ pub fn check_args(args: &CompleteArgs) -> Result<()> {
             return Err(Error::Shape(format!("--size {h} {w} is empty")));
         }
     }
+    if !(args.depth_scale.is_finite() && args.depth_scale > 0.0) {
+        return Err(Error::Shape(format!(
+            "--depth-scale must be a positive number of units per metre, got {}",
+            args.depth_scale
+        )));
+    }
     Ok(())
 }
 
-/// An output path that cannot be written (a missing directory, a directory in the way), found
-/// before the network runs.
-pub fn check_output_path(path: &Path) -> Result<()> {
-    if path.is_dir() {
-        return Err(Error::file(path, "is a directory"));
+/// The depth format of outputs of `kind`, with `--exr-channel` and `--depth-scale` applied.
+pub fn depth_format(args: &CompleteArgs, kind: DepthOutKind) -> Result<DepthOutFormat> {
+    match (args.exr_channel, kind) {
+        (Some(channel), DepthOutKind::Exr) => Ok(DepthOutFormat::Exr {
+            channel: channel.to_string(),
+        }),
+        (Some(_), other) => Err(Error::Shape(format!(
+            "--exr-channel applies to EXR output, but the depth output is .{}",
+            other.extension()
+        ))),
+        (None, kind) => Ok(DepthOutFormat::of_kind(kind, args.depth_scale)),
     }
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    if !dir.is_dir() {
-        return Err(Error::file(
+}
+
+/// The files every frame reads besides its RGB and depth: the weights and the intrinsics file.
+pub fn shared_inputs<'a>(args: &'a CompleteArgs, weights: &'a Path) -> Vec<Input<'a>> {
+    let mut inputs = vec![Input {
+        what: "the weights",
+        path: weights,
+    }];
+    if let Some(CameraSpec::File { path, .. }) = &args.camera {
+        inputs.push(Input {
+            what: "the intrinsics file",
             path,
-            format!("the directory {} does not exist", dir.display()),
-        ));
+        });
     }
-    Ok(())
+    inputs
+}
+
+/// The extensions each output of `files` may have, `-o` allowing `depth`.
+pub fn frame_outputs<'a>(files: &'a FrameFiles, depth: &'a [&'a str]) -> Vec<Output<'a>> {
+    let mut outputs = Vec::new();
+    if let Some(p) = &files.output {
+        outputs.push(Output {
+            flag: "-o",
+            path: p,
+            extensions: depth,
+        });
+    }
+    if let Some(p) = &files.preview {
+        outputs.push(Output {
+            flag: "--preview",
+            path: p,
+            extensions: &["png"],
+        });
+    }
+    if let Some(p) = &files.ply {
+        outputs.push(Output {
+            flag: "--ply",
+            path: p,
+            extensions: &["ply"],
+        });
+    }
+    outputs
+}
+
+/// The RGB and depth inputs of `files`.
+pub fn frame_inputs(files: &FrameFiles) -> [Input<'_>; 2] {
+    [
+        Input {
+            what: "the RGB input",
+            path: &files.rgb,
+        },
+        Input {
+            what: "the depth input",
+            path: &files.depth,
+        },
+    ]
 }
 
 /// Runs `complete`: one frame, or a batch when `--rgb` and `--depth` are directories or globs.
@@ -174,7 +291,8 @@ pub fn complete(args: &CompleteArgs) -> Result<Outcome> {
     }
 }
 
-/// One frame: every output must be new unless `--overwrite`.
+/// One frame: the output rule with every output new unless `--overwrite`; the depth format
+/// from `-o`'s extension (which `--format`, when given, must match).
 fn complete_one(args: &CompleteArgs) -> Result<Outcome> {
     let files = FrameFiles {
         rgb: args.rgb.to_path_buf(),
@@ -183,23 +301,52 @@ fn complete_one(args: &CompleteArgs) -> Result<Outcome> {
         preview: args.preview.map(Path::to_path_buf),
         ply: args.ply.map(Path::to_path_buf),
     };
-    for out in files.outputs() {
-        if out.exists() && !args.overwrite {
-            return Err(Error::file(out, "exists; pass --overwrite to replace it"));
-        }
-        check_output_path(out)?;
+    let all_depth = DepthOutKind::ALL.map(DepthOutKind::extension);
+    let asked = args.format.map(|k| [k.extension()]);
+    let depth_exts: &[&str] = match &asked {
+        Some(one) => one,
+        None => &all_depth,
+    };
+    let weights = weights_path(args.weights)?;
+    let mut inputs = frame_inputs(&files).to_vec();
+    inputs.extend(shared_inputs(args, &weights));
+    prepare_outputs(
+        &inputs,
+        &frame_outputs(&files, depth_exts),
+        Mode::OneFrame {
+            overwrite: args.overwrite,
+        },
+    )?;
+    let kind = DepthOutKind::from_path(args.output)
+        .ok_or_else(|| Error::file(args.output, "-o must end in .exr, .png or .npy"))?;
+    let format = depth_format(args, kind)?;
+    let mut runner = FrameRunner::open(&weights, args.size, args.depth_range)?;
+    let done = complete_frame(&mut runner, &files, args, &format)?;
+    for w in &done.warnings {
+        eprintln!("dcirnet: {w}");
     }
-    let mut runner = FrameRunner::open(&weights_path(args.weights)?, args.size, args.depth_range)?;
-    let summary = complete_frame(&mut runner, &files, args)?;
-    Ok(Outcome { summary, failed: 0 })
+    Ok(Outcome {
+        summary: done.summary,
+        failed: 0,
+    })
 }
 
-/// Reads one frame, completes it and writes its outputs (all or none); returns a summary line.
+/// What [`complete_frame`] did.
+#[derive(Debug)]
+pub struct FrameDone {
+    /// A summary line for stdout.
+    pub summary: String,
+    /// Warnings for stderr (depths a PNG could not hold), each one line naming its file.
+    pub warnings: Vec<String>,
+}
+
+/// Reads one frame, completes it and writes its outputs (all or none), the depth in `format`.
 pub fn complete_frame(
     runner: &mut FrameRunner,
     files: &FrameFiles,
     args: &CompleteArgs,
-) -> Result<String> {
+    format: &DepthOutFormat,
+) -> Result<FrameDone> {
     let rgb = read_rgb(&files.rgb)?;
     let opts = DepthReadOptions {
         units_per_metre: args.depth_scale,
@@ -230,9 +377,11 @@ pub fn complete_frame(
     let mut summary = format!("{}: {w}x{h} completed at {nw}x{nh}", files.rgb.display());
     let inputs = [files.rgb.as_path(), files.depth.as_path()];
     let mut written: Vec<&Path> = Vec::new();
+    let mut warnings = Vec::new();
     let result = (|| -> Result<()> {
         if let Some(p) = &files.output {
-            write_depth_exr(p, &completed, &inputs)?;
+            let notes = write_completed_depth(p, &completed, format, &inputs)?;
+            warnings.extend(notes.warning(p));
             written.push(p);
             summary += &format!(" -> {}", p.display());
         }
@@ -267,5 +416,5 @@ pub fn complete_frame(
         }
         return Err(e);
     }
-    Ok(summary)
+    Ok(FrameDone { summary, warnings })
 }

@@ -1,10 +1,11 @@
 //! The command line's commands, one file each, and what they share: the default weights
-//! rule, the frame runner, input pairing and the progress bar.
+//! rule, the frame runner, input pairing, the output rule and the progress bar.
 
 pub mod batch;
 pub mod bench;
 pub mod complete;
 pub mod eval;
+pub mod outputs;
 pub mod pairing;
 pub mod progress;
 pub mod runner;

@@ -7,6 +7,11 @@
 //! clouds, `dcirnet compare --heatmap`) goes through [`write_atomic`], which also refuses to
 //! replace any of the files the command read ("never overwrite an input").
 //!
+//! The temporary file is `.<name>.<random>.dcirnet-tmp-<pid>-<host>`: hidden, next to its
+//! destination, and recognisably dcirnet's. A run that is killed between creating and renaming
+//! it leaves it behind; [`remove_stale_temp_files`] removes those of processes that are no
+//! longer running on this host, and nothing else (see there why).
+//!
 //! ```
 //! use dcirnet::io::atomic::write_atomic;
 //! use std::io::Write;
@@ -74,8 +79,9 @@ where
     let mut prefix = std::ffi::OsString::from(".");
     prefix.push(file_name);
     prefix.push(".");
+    let suffix = format!("{TEMP_MARK}{}-{}", std::process::id(), this_host());
     let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(".tmp");
+    builder.prefix(&prefix).suffix(&suffix);
     #[cfg(unix)]
     {
         // Ordinary file permissions (0666 less the umask), not the temporary file's 0600.
@@ -109,6 +115,103 @@ where
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// What marks a temporary file of [`write_atomic`]: `.<name>.<random>` + this +
+/// `<pid>-<host>`.
+const TEMP_MARK: &str = ".dcirnet-tmp-";
+
+/// This machine's host name as it appears in temporary file names (letters, digits, `.`, `-`;
+/// at most 64 characters; empty where it cannot be had).
+fn this_host() -> String {
+    #[cfg(unix)]
+    let name = {
+        let mut buf = [0u8; 256];
+        // SAFETY: the buffer is valid for `len` bytes; gethostname writes at most that many.
+        let ok = unsafe { libc::gethostname(buf.as_mut_ptr().cast(), buf.len()) } == 0;
+        let end = buf.iter().position(|&b| b == 0).unwrap_or(buf.len());
+        if ok {
+            String::from_utf8_lossy(&buf[..end]).into_owned()
+        } else {
+            String::new()
+        }
+    };
+    #[cfg(not(unix))]
+    let name = std::env::var("COMPUTERNAME").unwrap_or_default();
+    name.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(64)
+        .collect()
+}
+
+/// Whether process `pid` is running on this machine. Where that cannot be told (not Unix), it
+/// is taken to be running, so that nothing is removed.
+fn process_alive(pid: u32) -> bool {
+    #[cfg(unix)]
+    {
+        let Ok(pid) = libc::pid_t::try_from(pid) else {
+            return true;
+        };
+        if pid <= 0 {
+            return true;
+        }
+        // SAFETY: signal 0 only checks that the process exists and may be signalled.
+        if unsafe { libc::kill(pid, 0) } == 0 {
+            return true;
+        }
+        // EPERM: it exists but belongs to another user; ESRCH: no such process.
+        std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = pid;
+        true
+    }
+}
+
+/// The process id in `file_name` when it is a temporary file of [`write_atomic`] made on this
+/// host (`.<name>.<random>.dcirnet-tmp-<pid>-<host>`), else `None`.
+fn temp_file_pid(file_name: &str, host: &str) -> Option<u32> {
+    if !file_name.starts_with('.') {
+        return None;
+    }
+    let (_, tail) = file_name.rsplit_once(TEMP_MARK)?;
+    let (pid, file_host) = tail.split_once('-')?;
+    if file_host != host || pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
+/// Removes the temporary files that interrupted runs of [`write_atomic`] left in `dir`, and
+/// returns how many it removed. Only regular files named by this module's pattern
+/// (`.<name>.<random>.dcirnet-tmp-<pid>-<host>`) are touched, and of those only the ones made
+/// on this host by a process that is no longer running: a concurrent dcirnet writing into the
+/// same directory (another shard of a batch, say, here or on another machine sharing the
+/// directory) keeps its temporary files. A directory that cannot be listed removes nothing.
+pub fn remove_stale_temp_files(dir: &Path) -> usize {
+    let host = this_host();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(|n| temp_file_pid(n, &host)) else {
+            continue;
+        };
+        let is_file = entry.file_type().map(|t| t.is_file()).unwrap_or(false);
+        if is_file && !process_alive(pid) && std::fs::remove_file(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
 }
 
 /// The error a [`write_atomic`] closure returns: an I/O error (the destination's name is added
@@ -242,6 +345,56 @@ mod tests {
             Ok(w.write_all(b"x")?)
         })
         .unwrap();
+    }
+
+    #[test]
+    fn temporary_files_are_named_for_their_process_and_host() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.bin");
+        let mut seen = None;
+        write_atomic(&p, &[], |_| {
+            let names = entries(dir.path());
+            seen = names.into_iter().next();
+            Ok(())
+        })
+        .unwrap();
+        let name = seen.expect("a temporary file while writing");
+        assert!(name.starts_with(".a.bin."), "{name}");
+        assert_eq!(
+            temp_file_pid(&name, &this_host()),
+            Some(std::process::id()),
+            "{name}"
+        );
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn only_stale_temporary_files_of_this_host_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let host = this_host();
+        // A child that has exited (and been reaped): its pid is no longer running.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let alive = std::process::id();
+        let stale = format!(".out.exr.Ab12Cd.dcirnet-tmp-{dead}-{host}");
+        let running = format!(".out.exr.Xy34Zw.dcirnet-tmp-{alive}-{host}");
+        let elsewhere = format!(".out.exr.Qq56Rr.dcirnet-tmp-{dead}-{host}x");
+        let keep = [
+            running.as_str(),
+            elsewhere.as_str(),
+            "out.exr",
+            ".out.exr.Ab12Cd.tmp",
+            "notes.dcirnet-tmp-1-x",
+        ];
+        for n in keep.iter().chain([&stale.as_str()]) {
+            std::fs::write(dir.path().join(n), b"x").unwrap();
+        }
+        assert_eq!(remove_stale_temp_files(dir.path()), 1);
+        let mut want: Vec<String> = keep.iter().map(|s| s.to_string()).collect();
+        want.sort();
+        assert_eq!(entries(dir.path()), want);
+        assert_eq!(remove_stale_temp_files(&dir.path().join("missing")), 0);
     }
 
     #[test]

@@ -16,10 +16,12 @@
 //! quantised to 256 levels is never right), colour PNGs, EXR files with no channel that can
 //! be depth, arrays that are not 2-D, empty images and corrupt or truncated files.
 //!
-//! Completed depth is written by [`write_depth_exr`]: one float32 channel named `Z`, the
-//! channel name OpenEXR reserves for depth (what compositing tools, `exrheader` and OpenCV's
-//! `IMREAD_ANYDEPTH` read as a single-channel depth image), with every invalid (NaN, ±inf)
-//! value written as 0.
+//! Completed depth is written by [`write_depth_exr`]: one float32 channel named `Y`, with every
+//! invalid (NaN, ±inf) value written as 0. `Y` is the one-channel layout OpenCV reads
+//! (`cv2.imread(path, cv2.IMREAD_ANYDEPTH)` returns a lone `Z` channel as zeros) and writes;
+//! the OpenEXR bindings and this module's reader read it as well.
+//! [`write_depth_exr_channel`] writes another channel name (`Z`, OpenEXR's depth channel, for
+//! tools that look for it); [`crate::io::depth_out`] picks among the output formats.
 //!
 //! ```
 //! use dcirnet::io::depth::{read_depth, write_depth_exr, DepthMap};
@@ -338,10 +340,25 @@ pub(crate) fn describe_color(c: image::ColorType) -> &'static str {
     }
 }
 
-/// Writes `depth` as a single-channel float32 OpenEXR file (channel `Z`, ZIP-compressed scan
-/// lines), atomically, refusing to replace any of `inputs`. NaN and ±infinity are written as 0
-/// (no reading); every finite value, negative ones included, is written as it is.
+/// The channel [`write_depth_exr`] writes: `Y`, the one-channel layout OpenCV reads.
+pub const DEPTH_EXR_CHANNEL: &str = "Y";
+
+/// Writes `depth` as a single-channel float32 OpenEXR file (channel [`DEPTH_EXR_CHANNEL`],
+/// ZIP-compressed scan lines), atomically, refusing to replace any of `inputs`. NaN and
+/// ±infinity are written as 0 (no reading); every finite value, negative ones included, is
+/// written as it is.
 pub fn write_depth_exr(path: &Path, depth: &DepthMap, inputs: &[&Path]) -> Result<()> {
+    write_depth_exr_channel(path, depth, DEPTH_EXR_CHANNEL, inputs)
+}
+
+/// [`write_depth_exr`] with the channel called `channel` (`Z` for tools that look for
+/// OpenEXR's depth channel; OpenCV reads such a file as zeros).
+pub fn write_depth_exr_channel(
+    path: &Path,
+    depth: &DepthMap,
+    channel: &str,
+    inputs: &[&Path],
+) -> Result<()> {
     if depth.metres.len() != depth.width as usize * depth.height as usize {
         return Err(Error::Shape(format!(
             "{} depth values for a {}×{} map",
@@ -355,30 +372,56 @@ pub fn write_depth_exr(path: &Path, depth: &DepthMap, inputs: &[&Path]) -> Resul
         .iter()
         .map(|&d| if d.is_finite() { d } else { 0.0 })
         .collect();
-    write_exr(path, depth.width, depth.height, &[("Z", &z)], inputs)
+    write_exr(path, depth.width, depth.height, &[(channel, &z)], inputs)
 }
 
-/// Writes `depth` as a 16-bit PNG of sensor units (`round(metres·units_per_metre)`, clamped to
-/// 0..=65535; invalid and negative depths become 0), atomically. The inverse of the PNG reader,
-/// used to make TransCG-style test data.
+/// The depths [`write_depth_png`] could not store as they are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PngDepthClamps {
+    /// Depths of more than 65535 units, written as 65535.
+    pub too_far: usize,
+    /// Finite depths below 0, written as 0 (no reading).
+    pub negative: usize,
+}
+
+/// Writes `depth` as a 16-bit PNG of sensor units (`round(metres·units_per_metre)`), atomically,
+/// and says which depths did not fit: those beyond 65535 units are written as 65535, negative
+/// ones as 0; invalid ones (NaN, ±inf, 0) are 0, "no reading". The inverse of the PNG reader
+/// within half a unit.
 pub fn write_depth_png(
     path: &Path,
     depth: &DepthMap,
     units_per_metre: f32,
     inputs: &[&Path],
-) -> Result<()> {
+) -> Result<PngDepthClamps> {
+    if !(units_per_metre.is_finite() && units_per_metre > 0.0) {
+        return Err(Error::Shape(format!(
+            "depth scale must be a positive number of units per metre, got {units_per_metre}"
+        )));
+    }
+    let mut clamps = PngDepthClamps::default();
     let units: Vec<u16> = depth
         .metres
         .iter()
         .map(|&d| {
-            if d.is_finite() && d > 0.0 {
-                (d * units_per_metre).round().min(65535.0) as u16
+            if !d.is_finite() {
+                return 0;
+            }
+            if d < 0.0 {
+                clamps.negative += 1;
+                return 0;
+            }
+            let u = (f64::from(d) * f64::from(units_per_metre)).round();
+            if u > 65535.0 {
+                clamps.too_far += 1;
+                65535
             } else {
-                0
+                u as u16
             }
         })
         .collect();
-    write_png_u16(path, depth.width, depth.height, &units, inputs)
+    write_png_u16(path, depth.width, depth.height, &units, inputs)?;
+    Ok(clamps)
 }
 
 /// Writes a 16-bit grayscale PNG atomically.
@@ -546,14 +589,41 @@ mod tests {
     }
 
     #[test]
-    fn exr_writer_channel_is_z() {
+    fn exr_writer_channel_is_y_or_the_one_asked_for() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("out.exr");
         let d = DepthMap::new(3, 1, vec![f32::INFINITY, -0.5, 2.0]).unwrap();
         write_depth_exr(&p, &d, &[]).unwrap();
         let img = read_exr(&p).unwrap();
-        assert_eq!(img.channel_names(), "Z");
-        assert_eq!(img.channel("Z").unwrap(), &[0.0, -0.5, 2.0]);
+        assert_eq!(img.channel_names(), "Y");
+        assert_eq!(img.channel("Y").unwrap(), &[0.0, -0.5, 2.0]);
+        // Both layouts read back through the depth reader.
+        assert_eq!(read_depth(&p).unwrap().metres, [0.0, -0.5, 2.0]);
+        let z = dir.path().join("z.exr");
+        write_depth_exr_channel(&z, &d, "Z", &[]).unwrap();
+        assert_eq!(read_exr(&z).unwrap().channel_names(), "Z");
+        assert_eq!(read_depth(&z).unwrap().metres, [0.0, -0.5, 2.0]);
+    }
+
+    #[test]
+    fn png_writer_reports_what_did_not_fit() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.png");
+        let d = DepthMap::new(5, 1, vec![1.2344, 65.5354, 70.0, -0.2, f32::NAN]).unwrap();
+        let clamps = write_depth_png(&p, &d, 1000.0, &[]).unwrap();
+        assert_eq!(
+            clamps,
+            PngDepthClamps {
+                too_far: 1,
+                negative: 1
+            }
+        );
+        assert_eq!(
+            read_depth_png_units(&p).unwrap().2,
+            [1234, 65535, 65535, 0, 0]
+        );
+        let e = write_depth_png(&p, &d, 0.0, &[]).unwrap_err();
+        assert!(e.to_string().contains("depth scale"), "{e}");
     }
 
     #[test]

@@ -8,6 +8,7 @@
 pub mod atomic;
 pub mod compare;
 pub mod depth;
+pub mod depth_out;
 pub mod exr;
 pub mod frame;
 pub mod image;

@@ -1,7 +1,9 @@
 //! Shared test helpers: one GPU context per kernel profile per test process (the shader JIT of
 //! lavapipe runs at the first dispatch of each pipeline, so pipelines are worth sharing), seeded
-//! random data, and the error metric.
+//! random data, the error metric, and the command-line helpers ([`cli`]).
 #![allow(dead_code)]
+
+pub mod cli;
 
 use dcirnet::{GpuContext, KernelProfile};
 use rand::rngs::SmallRng;

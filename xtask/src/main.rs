@@ -13,6 +13,9 @@
 //!   reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against the GEMM
 //!   ceiling, per-stage GPU times, pipelines, the memory plan, cold start with an empty and a
 //!   populated Mesa shader cache.
+//! - `interop [--python PY]`: writes every depth output format with the CLI on the bundled
+//!   sample and reads each back with OpenCV, the OpenEXR bindings, numpy and dcirnet's own
+//!   reader (a Python environment from PyPI in `.venv-interop/`); non-zero on a mismatch.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -25,6 +28,7 @@ mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_model;
+mod interop;
 mod parity;
 mod synth;
 
@@ -36,6 +40,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
+        Some("interop") => interop::run(&args[1..]),
         Some("synth") => synth::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
@@ -49,7 +54,7 @@ fn main() {
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] \
+            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
                 .to_string(),
         ),
