@@ -39,13 +39,14 @@ fn complete_with(
 }
 
 #[test]
-fn the_preview_or_ply_on_the_depth_output_is_refused_before_any_work() {
+fn the_preview_on_the_depth_output_is_refused_before_any_work() {
     let (dir, rgb, depth) = frame_dir();
     let bad = broken_weights(dir.path());
-    let out = dir.path().join("out.exr");
+    // A PNG depth output, so that both extensions fit.
+    let out = dir.path().join("out.png");
     let before = entries(dir.path());
     // The same path, and the same file spelled another way.
-    for prev in [out.clone(), dir.path().join(".").join("out.exr")] {
+    for prev in [out.clone(), dir.path().join(".").join("out.png")] {
         let o = complete_with(
             &rgb,
             &depth,
@@ -53,17 +54,19 @@ fn the_preview_or_ply_on_the_depth_output_is_refused_before_any_work() {
             &bad,
             &["--preview".as_ref(), prev.as_os_str()],
         );
-        assert_one_line_error(&o, &["out.exr", "--preview and -o", "name the same file"]);
+        assert_one_line_error(&o, &["out.png", "--preview and -o", "name the same file"]);
         assert_eq!(entries(dir.path()), before);
     }
+    // An EXR preview is refused by its extension (it used to replace the EXR with a PNG).
+    let exr = dir.path().join("out.exr");
     let o = complete_with(
         &rgb,
         &depth,
-        &dir.path().join("out.png"),
+        &exr,
         &bad,
-        &["--preview".as_ref(), dir.path().join("out.png").as_os_str()],
+        &["--preview".as_ref(), exr.as_os_str()],
     );
-    assert_one_line_error(&o, &["out.png", "name the same file"]);
+    assert_one_line_error(&o, &["out.exr", "--preview must end in .png"]);
     assert_eq!(entries(dir.path()), before);
 }
 
@@ -276,7 +279,7 @@ fn depth_formats_by_extension_read_back_alike() {
     // The same frame as Z, PNG (millimetres) and .npy.
     let z = d.join("z.exr");
     let mut args = complete_args(&rgb, &depth, &z);
-    args.extend(["--exr-channel".as_ref(), "Z".as_ref()]);
+    args.extend([OsStr::new("--exr-channel"), OsStr::new("Z")]);
     assert_eq!(run(&args).status.code(), Some(0));
     assert_eq!(read_exr(&z).unwrap().channel_names(), "Z");
     assert_eq!(read_depth(&z).unwrap(), want);
@@ -336,7 +339,7 @@ fn batch_format_names_the_depth_extension() {
     write_frame(&r.join("b.png"), &d.join("b.png"), 8, 6, 2);
     let out = dir.path().join("out");
     let mut args = complete_args(&r, &d, &out);
-    args.extend(["--format".as_ref(), "npy".as_ref()]);
+    args.extend([OsStr::new("--format"), OsStr::new("npy")]);
     let o = run(&args);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     assert_eq!(entries(&out), ["a.npy", "b.npy"]);
