@@ -95,7 +95,7 @@ def main(d):
             row("png", name, False, "not read" if got is None else f"{got.dtype} {got.shape}")
             continue
         err = np.abs(got.astype(np.float64) - want_units)
-        row("png", name, float(err.max()) <= HALF_MM, f"uint16 mm, max |error| {err.max():.3f} mm")
+        row("png", name, float(err.max()) <= HALF_MM, f"uint16 mm, max abs error {err.max():.3f} mm")
 
     # The EXR read by the OpenEXR bindings against the .npy read by numpy: two writers agree.
     got, _ = exr_channel(y, "Y")

@@ -174,7 +174,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         let pass = o.status.code() == Some(0);
         ok &= pass;
         println!(
-            "| {fmt:<6} | {:<30} | {:<13} | max |error| {max} vs out.npy, tolerance {tol} m |",
+            "| {fmt:<6} | {:<30} | {:<13} | max abs error {max} vs out.npy, tolerance {tol} m |",
             "dcirnet compare",
             if pass { "ok" } else { "MISMATCH" }
         );
