@@ -229,7 +229,7 @@ pub fn shared_inputs<'a>(args: &'a CompleteArgs, weights: &'a Path) -> Vec<Input
     inputs
 }
 
-/// The extensions each output of `files` may have, `-o` allowing `depth`.
+/// The outputs of `files` as the output rule sees them, `-o` allowed the extensions `depth`.
 pub fn frame_outputs<'a>(files: &'a FrameFiles, depth: &'a [&'a str]) -> Vec<Output<'a>> {
     let mut outputs = Vec::new();
     if let Some(p) = &files.output {
