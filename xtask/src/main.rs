@@ -17,6 +17,9 @@
 //!   pipelines the whole network dispatches, with each one's first-dispatch time (the driver's
 //!   compile time under `MESA_SHADER_CACHE_DISABLE=true`).
 //! - `jit KEY...`: the driver's compile time of single kernel variants (`gemm_cpu[AVEC4,TM=24]`).
+//! - `interop [--python PY]`: writes every depth output format with the CLI on the bundled
+//!   sample and reads each back with OpenCV, the OpenEXR bindings, numpy and dcirnet's own
+//!   reader (a Python environment from PyPI in `.venv-interop/`); non-zero on a mismatch.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -30,6 +33,7 @@ mod bench_gemm;
 mod bench_heads;
 mod bench_model;
 mod jit;
+mod interop;
 mod parity;
 mod pipelines;
 mod synth;
@@ -42,6 +46,7 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
+        Some("interop") => interop::run(&args[1..]),
         Some("synth") => synth::run(&args[1..]),
         Some("pipelines") => pipelines::run(&args[1..]),
         Some("jit") => jit::run(&args[1..]),
@@ -57,7 +62,8 @@ fn main() {
             )),
         },
         _ => Err(
-            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask pipelines [...] \
+            "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
+             | cargo xtask pipelines [...] | cargo xtask jit KEY... \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
                 .to_string(),
         ),
