@@ -115,3 +115,47 @@ fn embedded_textures_path_equals_the_cli_path_bit_for_bit() {
     );
     assert!(cli.iter().all(|d| d.is_finite()));
 }
+
+#[test]
+fn warm_up_reports_every_kernel_once_and_changes_no_result() {
+    let (h, w) = (126usize, 224usize);
+    let net = DcirNet::from_store(golden::weights()).unwrap();
+    let gold = golden::at(h, w);
+    let (rgb, _) = golden::hwc(&gold, "rgb");
+    let (depth, _) = golden::hwc(&gold, "depth_raw");
+    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+    let c = ctx(KernelProfile::Cpu);
+    let options = CompleterOptions::new(h, w);
+    let cold = DepthCompleter::new(c, &net, &options).unwrap();
+    let without = cold.complete(&rgb8, &depth).unwrap().depth;
+
+    let warmed = DepthCompleter::new(c, &net, &options).unwrap();
+    let mut events = Vec::new();
+    let steps = warmed
+        .warm_up(|e| match e {
+            dcirnet::graph::WarmUpEvent::Starting { kernel, .. } => {
+                events.push(format!("start {kernel}"))
+            }
+            dcirnet::graph::WarmUpEvent::Done(s) => events.push(format!("done {}", s.kernel)),
+        })
+        .unwrap();
+    let n = warmed.graph().pipeline_count();
+    assert_eq!(steps.len(), n, "{events:?}");
+    let mut kernels: Vec<&str> = steps.iter().map(|s| s.kernel.as_str()).collect();
+    assert!(steps
+        .iter()
+        .enumerate()
+        .all(|(i, s)| s.done == i + 1 && s.total == n));
+    kernels.sort();
+    kernels.dedup();
+    assert_eq!(kernels.len(), n, "a kernel was reported twice: {events:?}");
+    assert_eq!(events.iter().filter(|e| e.starts_with("done")).count(), n);
+    // The warm-up's one-workgroup dispatches write only what a run rewrites.
+    let with = warmed.complete(&rgb8, &depth).unwrap().depth;
+    assert!(
+        with.iter()
+            .zip(&without)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "warm-up changed the result"
+    );
+}

@@ -81,9 +81,7 @@ pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
         scope.spawn(|| {
             let mut s = lock(&state);
             while !s.finished {
-                let slow = s
-                    .started
-                    .is_some_and(|t| t.elapsed() >= after);
+                let slow = s.started.is_some_and(|t| t.elapsed() >= after);
                 if slow {
                     announce(&mut s);
                 }

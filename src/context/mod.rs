@@ -6,7 +6,9 @@
 mod pipelines;
 mod profile;
 
-pub use pipelines::{build as build_pipeline, BindingKind, BindingSignature, Pipeline, PipelineCache};
+pub use pipelines::{
+    build as build_pipeline, BindingKind, BindingSignature, Pipeline, PipelineCache,
+};
 pub use profile::KernelProfile;
 
 use crate::error::{Error, Result};

@@ -8,9 +8,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::LazyLock;
 
+/// Runs the binary. The first-run compile notice is switched off: whether the driver's shader
+/// cache is warm depends on the test order and the machine, and the tests count stderr lines
+/// (`tests/cli_notice.rs` tests the notice itself).
 pub fn dcirnet(args: &[&std::ffi::OsStr]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dcirnet"))
         .args(args)
+        .env("DCIRNET_COMPILE_NOTICE_SECS", "off")
         .output()
         .expect("run dcirnet")
 }
