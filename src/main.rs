@@ -122,6 +122,34 @@ enum Command {
         #[arg(long, default_value_t = 10, value_name = "N")]
         runs: usize,
     },
+    /// Serves depth completion over HTTP/1.1 (loopback by default): `POST /v1/complete` with
+    /// a multipart form (files `rgb`, `depth`), `GET /healthz`, `GET /v1/info`, `GET /metrics`.
+    /// Prints the bound address; stops on SIGTERM or Ctrl-C after the requests in flight
+    /// (exit 0); exits 3 when the GPU fails.
+    #[command(after_help = EXIT_CODES)]
+    Serve {
+        /// Model weights (default as for `complete`).
+        #[arg(long, value_name = "W")]
+        weights: Option<PathBuf>,
+        /// Address to listen on (port 0: one the OS picks).
+        #[arg(long, value_name = "ADDR", default_value = cli::serve::DEFAULT_BIND)]
+        bind: std::net::SocketAddr,
+        /// Network size for requests that give none (default: each frame's own size).
+        #[arg(long, num_args = 2, value_names = ["H", "W"])]
+        size: Option<Vec<usize>>,
+        /// Frames that may wait for the GPU (one more runs); past it, 503 with Retry-After.
+        #[arg(long, default_value_t = 16, value_name = "N")]
+        max_queue: usize,
+        /// Largest request body, megabytes (413 past it, before reading it).
+        #[arg(long, default_value_t = 64.0, value_name = "M")]
+        max_body_mb: f64,
+        /// Largest image an upload's header may claim, pixels (413 past it, before decoding).
+        #[arg(long, default_value_t = 4096 * 4096, value_name = "N")]
+        max_pixels: u64,
+        /// A request's whole time limit, seconds (504 past it).
+        #[arg(long, default_value_t = 60.0, value_name = "S")]
+        timeout: f64,
+    },
     /// Compares two depth maps (EXR, 16-bit PNG or .npy): max and mean absolute error, pixels
     /// over the tolerance, PSNR.
     #[command(after_help = EXIT_CODES)]
@@ -290,6 +318,23 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
             size: (size[0], size[1]),
             runs: *runs,
         })?),
+        Command::Serve {
+            weights,
+            bind,
+            size,
+            max_queue,
+            max_body_mb,
+            max_pixels,
+            timeout,
+        } => cli::serve::serve(&cli::serve::ServeArgs {
+            weights: weights.as_deref(),
+            bind: *bind,
+            size: size.as_deref().map(|s| (s[0], s[1])),
+            max_queue: *max_queue,
+            max_body_mb: *max_body_mb,
+            max_pixels: *max_pixels,
+            timeout_s: *timeout,
+        })?,
         Command::Compare {
             a,
             b,

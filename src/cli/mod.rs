@@ -8,3 +8,4 @@ pub mod eval;
 pub mod pairing;
 pub mod progress;
 pub mod runner;
+pub mod serve;

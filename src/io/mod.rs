@@ -6,6 +6,7 @@
 //! overwritten).
 
 pub mod atomic;
+pub mod bytes;
 pub mod compare;
 pub mod depth;
 pub mod exr;

@@ -19,12 +19,16 @@
 //!   [--threads T]`: a deterministic synthetic RGB-D dataset (tabletop scenes with transparent,
 //!   specular and diffuse objects, D435-like raw depth) in the TransCG layout; `synth --sample
 //!   DIR` writes the README's sample frame, `synth --preview PNG` a contact sheet.
+//! - `load [--clients C] [--requests R] [--url http://IP:PORT [--pid PID]] [--bin DCIRNET]
+//!   [--rgb F --depth F] [--max-seconds S] [--no-cli]`: a load test of `dcirnet serve` (every
+//!   reply checked), next to the command line's batch mode on the same frames.
 
 mod bench_backbone;
 mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_model;
+mod load;
 mod parity;
 mod synth;
 
@@ -37,6 +41,7 @@ fn main() {
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
         Some("synth") => synth::run(&args[1..]),
+        Some("load") => load::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -50,7 +55,8 @@ fn main() {
         },
         _ => Err(
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] \
-             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
+             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
+             | cargo xtask load [--clients C] [--requests R] [...]"
                 .to_string(),
         ),
     };

@@ -1,0 +1,288 @@
+//! The GPU worker: one thread that owns the GPU context and the prepared networks and runs
+//! every frame. wgpu's blocking calls (pipeline creation, waiting for a frame) stay on this
+//! thread, never on the async runtime; requests reach it through a bounded channel.
+//!
+//! One [`DepthCompleter`] is kept per (frame size, network size), the most recently used
+//! [`MAX_PREPARED`] of them; the jobs waiting when the worker takes the next one are run grouped
+//! by size, so frames of one size run back to back on one prepared network.
+
+use crate::cli::serve::health::Health;
+use dcirnet::io::depth::DepthMap;
+use dcirnet::io::image::RgbImage;
+use dcirnet::model::input::DepthRange;
+use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, GpuContext};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
+
+/// Prepared networks kept at once (each holds its activations on the device).
+pub const MAX_PREPARED: usize = 4;
+
+/// For tests of the failure path (what a supervisor sees): with this set to N, the worker
+/// destroys its device after N frames, as a lost device would be.
+pub const LOSE_DEVICE_AFTER_ENV: &str = "DCIRNET_SERVE_LOSE_DEVICE_AFTER";
+
+/// The size a completer is prepared for: frame (h, w) and network (h, w).
+pub type SizeKey = ((usize, usize), Option<(usize, usize)>);
+
+/// One frame to complete, and where to send the result.
+pub struct Job {
+    /// The RGB image.
+    pub rgb: RgbImage,
+    /// The raw depth, metres.
+    pub raw: DepthMap,
+    /// The network size (`None`: the frame's own).
+    pub net_size: Option<(usize, usize)>,
+    /// When it was queued.
+    pub queued: Instant,
+    /// The answer (a request that gave up, timed out or lost its client, has dropped the
+    /// receiver: the worker then skips the job).
+    pub reply: oneshot::Sender<Result<Done, Error>>,
+}
+
+impl Job {
+    fn key(&self) -> SizeKey {
+        (
+            (self.raw.height as usize, self.raw.width as usize),
+            self.net_size,
+        )
+    }
+}
+
+/// A completed frame and its timings.
+pub struct Done {
+    /// The completed depth at the frame size, metres.
+    pub depth: Vec<f32>,
+    /// Time from queueing to the start of the run.
+    pub queue_wait: Duration,
+    /// Time to find or prepare the network for this size.
+    pub prepare: Duration,
+    /// Whether a network was prepared for this frame (a size not among the prepared ones).
+    pub prepared: bool,
+    /// Input upload, every kernel, and the read-back, waited for.
+    pub gpu: Duration,
+}
+
+/// Whether an error means the GPU itself failed (the server must stop: later results could
+/// not be trusted), as opposed to a frame the network cannot run on.
+pub fn is_gpu_failure(e: &Error) -> bool {
+    matches!(
+        e,
+        Error::Gpu { .. }
+            | Error::DeviceRequest { .. }
+            | Error::NoAdapter(_)
+            | Error::Shader { .. }
+    )
+}
+
+/// The sending side, shared by the requests: a bounded queue with a count of jobs waiting.
+#[derive(Clone)]
+pub struct WorkerHandle {
+    sender: SyncSender<Job>,
+    waiting: Arc<AtomicUsize>,
+}
+
+impl WorkerHandle {
+    /// Queues `job`; gives it back when the queue is full or the worker has stopped.
+    pub fn submit(&self, job: Job) -> Result<(), Job> {
+        self.waiting.fetch_add(1, Ordering::SeqCst);
+        match self.sender.try_send(job) {
+            Ok(()) => Ok(()),
+            Err(TrySendError::Full(job) | TrySendError::Disconnected(job)) => {
+                self.waiting.fetch_sub(1, Ordering::SeqCst);
+                Err(job)
+            }
+        }
+    }
+
+    /// Jobs queued and not yet taken by the worker.
+    pub fn waiting(&self) -> usize {
+        self.waiting.load(Ordering::SeqCst)
+    }
+}
+
+/// What the worker starts from.
+pub struct WorkerSetup {
+    /// The network (weights already read and checked).
+    pub net: DcirNet,
+    /// Raw depths outside this range are missing.
+    pub depth_range: DepthRange,
+    /// The network size of the warm-up frame and of requests that do not give one.
+    pub default_net_size: Option<(usize, usize)>,
+    /// The frame size of the warm-up frame.
+    pub warmup_frame: (usize, usize),
+    /// Room in the queue.
+    pub max_queue: usize,
+}
+
+/// Starts the worker thread. It creates the context, warms up (prepares the network and runs
+/// a synthetic frame, reporting progress in `health`), then serves jobs until every handle is
+/// dropped. A GPU failure is written to `health`, reported through `on_fatal`, and ends the
+/// thread.
+pub fn spawn(
+    setup: WorkerSetup,
+    health: Arc<Health>,
+    on_fatal: impl Fn() + Send + 'static,
+) -> std::io::Result<(WorkerHandle, std::thread::JoinHandle<()>)> {
+    // The channel holds the waiting jobs; the one running has left it.
+    let (sender, receiver) = std::sync::mpsc::sync_channel(setup.max_queue);
+    let waiting = Arc::new(AtomicUsize::new(0));
+    let handle = WorkerHandle {
+        sender,
+        waiting: waiting.clone(),
+    };
+    let thread = std::thread::Builder::new()
+        .name("dcirnet-gpu".into())
+        .spawn(move || {
+            if let Err(e) = run(setup, &health, receiver, &waiting) {
+                health.fail(&e);
+                on_fatal();
+            }
+        })?;
+    Ok((handle, thread))
+}
+
+/// The prepared networks, most recently used last.
+struct Prepared {
+    ctx: GpuContext,
+    net: DcirNet,
+    depth_range: DepthRange,
+    completers: Vec<(SizeKey, DepthCompleter)>,
+}
+
+impl Prepared {
+    /// The completer for `key`, prepared if needed; the time preparing took.
+    fn get(&mut self, key: SizeKey) -> Result<(&DepthCompleter, Duration, bool), Error> {
+        let start = Instant::now();
+        let mut prepared = false;
+        match self.completers.iter().position(|(k, _)| *k == key) {
+            Some(i) => {
+                let c = self.completers.remove(i);
+                self.completers.push(c);
+            }
+            None => {
+                if self.completers.len() >= MAX_PREPARED {
+                    self.completers.remove(0);
+                }
+                let ((h, w), net_size) = key;
+                let mut options = CompleterOptions::new(h, w);
+                options.net_size = net_size;
+                options.depth_range = self.depth_range;
+                let c = DepthCompleter::new(&self.ctx, &self.net, &options)?;
+                self.completers.push((key, c));
+                prepared = true;
+            }
+        }
+        let c = &self.completers.last().expect("just pushed").1;
+        Ok((c, start.elapsed(), prepared))
+    }
+}
+
+fn run(
+    setup: WorkerSetup,
+    health: &Health,
+    receiver: Receiver<Job>,
+    waiting: &AtomicUsize,
+) -> Result<(), Error> {
+    health.step("creating the GPU context");
+    let ctx = GpuContext::new()?;
+    health.set_context(&ctx);
+    let mut prepared = Prepared {
+        ctx,
+        net: setup.net,
+        depth_range: setup.depth_range,
+        completers: Vec::new(),
+    };
+    let (h, w) = setup.warmup_frame;
+    health.step(&format!(
+        "preparing the network for {h}x{w} frames (compiling its kernels)"
+    ));
+    let (completer, _, _) = prepared.get(((h, w), setup.default_net_size))?;
+    health.step("running the warm-up frame");
+    let rgb: Vec<u8> = (0..h * w * 3).map(|i| (i * 7 % 251) as u8).collect();
+    let depth: Vec<f32> = (0..h * w)
+        .map(|i| {
+            if i % 5 == 0 {
+                0.0
+            } else {
+                0.5 + (i % 97) as f32 / 200.0
+            }
+        })
+        .collect();
+    completer.complete(&rgb, &depth)?;
+    health.ready();
+
+    let lose_device_after: Option<usize> = std::env::var(LOSE_DEVICE_AFTER_ENV)
+        .ok()
+        .and_then(|v| v.parse().ok());
+    let mut frames = 0usize;
+    while let Ok(first) = receiver.recv() {
+        let mut batch = vec![first];
+        batch.extend(receiver.try_iter());
+        waiting.fetch_sub(batch.len(), Ordering::SeqCst);
+        for job in group_by_size(batch) {
+            if lose_device_after == Some(frames) {
+                prepared.ctx.device().destroy();
+            }
+            run_job(&mut prepared, job)?;
+            frames += 1;
+        }
+    }
+    Ok(())
+}
+
+/// The jobs in the order of their sizes' first arrival, each size's jobs in arrival order.
+fn group_by_size(batch: Vec<Job>) -> Vec<Job> {
+    let mut keys: Vec<SizeKey> = Vec::new();
+    for j in &batch {
+        if !keys.contains(&j.key()) {
+            keys.push(j.key());
+        }
+    }
+    let mut batch: Vec<Option<Job>> = batch.into_iter().map(Some).collect();
+    let mut out = Vec::with_capacity(batch.len());
+    for k in keys {
+        for slot in batch.iter_mut() {
+            if slot.as_ref().is_some_and(|j| j.key() == k) {
+                out.extend(slot.take());
+            }
+        }
+    }
+    out
+}
+
+/// Runs one job and sends its result; a GPU failure is also returned (the worker stops).
+fn run_job(prepared: &mut Prepared, job: Job) -> Result<(), Error> {
+    if job.reply.is_closed() {
+        return Ok(());
+    }
+    let queue_wait = job.queued.elapsed();
+    let result = prepared
+        .get(job.key())
+        .and_then(|(completer, prepare, prepared)| {
+            let start = Instant::now();
+            let out = completer.complete(&job.rgb.data, &job.raw.metres)?;
+            Ok(Done {
+                depth: out.depth,
+                queue_wait,
+                prepare,
+                prepared,
+                gpu: start.elapsed(),
+            })
+        });
+    match result {
+        Err(e) if is_gpu_failure(&e) => {
+            let _ = job.reply.send(Err(Error::Gpu {
+                action: "completing this frame".into(),
+                reason: e.to_string(),
+            }));
+            Err(e)
+        }
+        other => {
+            let _ = job.reply.send(other);
+            Ok(())
+        }
+    }
+}
