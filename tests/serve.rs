@@ -34,6 +34,8 @@ struct Server {
     addr: SocketAddr,
     stderr: PathBuf,
     _dir: tempfile::TempDir,
+    // Kept open: the server's stdout is a pipe.
+    _stdout: std::io::Lines<BufReader<std::process::ChildStdout>>,
 }
 
 impl Server {
@@ -67,6 +69,7 @@ impl Server {
             addr,
             stderr,
             _dir: dir,
+            _stdout: lines,
         };
         // A cold Mesa shader cache makes the first warm-up minutes long on lavapipe.
         let deadline = Instant::now() + Duration::from_secs(1800);

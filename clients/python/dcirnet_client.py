@@ -15,8 +15,6 @@ server's one-line message and HTTP status.
 Run as a script: python3 dcirnet_client.py RGB DEPTH OUT.npy [--url URL]
 """
 
-import email.parser
-import email.policy
 import io
 import json
 import os
@@ -98,13 +96,30 @@ def _load_npy(data):
 
 
 def _parts(content_type, body):
-    """The parts of a multipart/mixed reply, by name."""
-    msg = email.parser.BytesParser(policy=email.policy.HTTP).parsebytes(
-        b"Content-Type: " + content_type.encode() + b"\r\n\r\n" + body)
+    """The parts of a multipart/mixed reply, by the name in their Content-Disposition."""
+    boundary = None
+    for param in content_type.split(";")[1:]:
+        key, _, value = param.strip().partition("=")
+        if key.lower() == "boundary":
+            boundary = value.strip('"')
+    if not boundary:
+        raise DcirnetError(200, f"multipart reply without a boundary: {content_type}")
+    delim = b"--" + boundary.encode()
     parts = {}
-    for part in msg.iter_parts():
-        name = part.get_param("name", header="content-disposition")
-        parts[name] = part.get_payload(decode=True)
+    # Each part sits between "\r\n--boundary" delimiters; its payload follows a blank line.
+    for chunk in (b"\r\n" + body).split(b"\r\n" + delim)[1:]:
+        if chunk.startswith(b"--"):
+            break
+        head, _, payload = chunk.partition(b"\r\n\r\n")
+        name = None
+        for line in head.decode("latin-1").split("\r\n"):
+            key, _, value = line.partition(":")
+            if key.strip().lower() == "content-disposition":
+                for param in value.split(";")[1:]:
+                    k, _, v = param.strip().partition("=")
+                    if k == "name":
+                        name = v.strip('"')
+        parts[name] = payload
     return parts
 
 

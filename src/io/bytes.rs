@@ -11,7 +11,7 @@
 //! use dcirnet::io::bytes::BytesDir;
 //!
 //! let staging = BytesDir::new().unwrap();
-//! let path = staging.put("d.exr", b"not an EXR file").unwrap();
+//! let path = staging.put("depth", "d.exr", b"not an EXR file").unwrap();
 //! let e = staging.read_depth(&path, &Default::default()).unwrap_err();
 //! assert!(e.to_string().starts_with("d.exr: not a PNG, OpenEXR or .npy file"), "{e}");
 //! ```
@@ -42,38 +42,26 @@ impl BytesDir {
         Ok(BytesDir { dir })
     }
 
-    /// Writes `bytes` under `name` (its last path component, with anything but letters,
-    /// digits, `.`, `-` and `_` replaced by `_`; a name already used gets a numbered prefix)
-    /// and returns the path.
-    pub fn put(&self, name: &str, bytes: &[u8]) -> Result<PathBuf> {
-        let path = self.unused_path(name);
+    /// Writes `bytes` as `slot/name` (`slot`: one per upload, such as the form field, so two
+    /// uploads may have the same name; `name`: its last path component, with anything but
+    /// letters, digits, `.`, `-` and `_` replaced by `_`) and returns the path.
+    pub fn put(&self, slot: &str, name: &str, bytes: &[u8]) -> Result<PathBuf> {
+        let path = self.unused_path(slot, name);
         std::fs::write(&path, bytes).map_err(|e| Error::file(&path, e.to_string()))?;
         Ok(path)
     }
 
-    /// A path in the directory for a file named `name` (sanitised as by [`BytesDir::put`]).
-    pub fn unused_path(&self, name: &str) -> PathBuf {
-        let base = Path::new(name)
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let mut clean: String = base
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
-        if clean.is_empty() || clean.chars().all(|c| c == '.') {
-            clean = "upload".into();
-        }
-        let mut path = self.dir.path().join(&clean);
+    /// A path in `slot` (created) for a file named `name` (both sanitised as by
+    /// [`BytesDir::put`]; a name already used in the slot gets a numbered prefix).
+    pub fn unused_path(&self, slot: &str, name: &str) -> PathBuf {
+        let dir = self.dir.path().join(sanitise(slot, "slot"));
+        // A failure shows when the file is written, with its name.
+        let _ = std::fs::create_dir_all(&dir);
+        let clean = sanitise(name, "upload");
+        let mut path = dir.join(&clean);
         let mut n = 1;
         while path.exists() {
-            path = self.dir.path().join(format!("{n}-{clean}"));
+            path = dir.join(format!("{n}-{clean}"));
             n += 1;
         }
         path
@@ -82,16 +70,23 @@ impl BytesDir {
     /// `e` with this directory left out of its message, so that it names files as the client
     /// does.
     pub fn client_error(&self, e: Error) -> Error {
-        let prefix = format!("{}{}", self.dir.path().display(), std::path::MAIN_SEPARATOR);
+        let root = self.dir.path();
+        let sep = std::path::MAIN_SEPARATOR;
+        let mut prefixes: Vec<String> = std::fs::read_dir(root)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|d| d.path().is_dir())
+            .map(|d| format!("{}{sep}", d.path().display()))
+            .collect();
+        prefixes.push(format!("{}{sep}", root.display()));
+        let strip = |s: String| prefixes.iter().fold(s, |s, p| s.replace(p.as_str(), ""));
         match e {
             Error::File { path, reason } => Error::File {
-                path: path
-                    .strip_prefix(self.dir.path())
-                    .map(Path::to_path_buf)
-                    .unwrap_or(path),
-                reason: reason.replace(&prefix, ""),
+                path: strip(path.display().to_string()).into(),
+                reason: strip(reason),
             },
-            Error::Shape(s) => Error::Shape(s.replace(&prefix, "")),
+            Error::Shape(s) => Error::Shape(strip(s)),
             other => other,
         }
     }
@@ -135,40 +130,55 @@ impl BytesDir {
     }
 }
 
-/// The (width, height) a file's header claims, `None` for a format without one here; the
-/// format errors are those of [`sniff_format`].
+/// The last path component of `name`, with anything but letters, digits, `.`, `-` and `_`
+/// replaced by `_`; `fallback` when nothing (or only dots) is left.
+fn sanitise(name: &str, fallback: &str) -> String {
+    let base = Path::new(name)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let clean: String = base
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '.' | '-' | '_') {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if clean.is_empty() || clean.chars().all(|c| c == '.') {
+        fallback.into()
+    } else {
+        clean
+    }
+}
+
+/// The (width, height) a file's header claims; `None` when the header cannot be read (the
+/// reader then says why, in its own words). Errors are those of [`sniff_format`].
 fn claimed_size(path: &Path) -> Result<Option<(u64, u64)>> {
-    let unreadable =
-        |what: &str, e: String| Error::file(path, format!("not a readable {what} file: {e}"));
-    match sniff_format(path)? {
-        FileFormat::Png | FileFormat::Jpeg => {
-            let (w, h) = image::ImageReader::open(path)
-                .and_then(|r| r.with_guessed_format())
-                .map_err(|e| Error::file(path, e.to_string()))?
-                .into_dimensions()
-                .map_err(|e| unreadable("image", e.to_string()))?;
-            Ok(Some((w as u64, h as u64)))
-        }
-        FileFormat::Exr => {
-            let meta = exr::meta::MetaData::read_from_file(path, false)
-                .map_err(|e| unreadable("OpenEXR", e.to_string()))?;
-            let largest = meta
-                .headers
-                .iter()
-                .map(|h| (h.layer_size.width() as u64, h.layer_size.height() as u64))
-                .max_by_key(|(w, h)| w.saturating_mul(*h));
-            Ok(largest)
-        }
-        FileFormat::Npy => {
-            let bytes = std::fs::read(path).map_err(|e| Error::file(path, e.to_string()))?;
-            let npy =
-                npyz::NpyFile::new(&bytes[..]).map_err(|e| unreadable(".npy", e.to_string()))?;
+    Ok(match sniff_format(path)? {
+        FileFormat::Png | FileFormat::Jpeg => image::ImageReader::open(path)
+            .and_then(|r| r.with_guessed_format())
+            .ok()
+            .and_then(|r| r.into_dimensions().ok())
+            .map(|(w, h)| (w as u64, h as u64)),
+        FileFormat::Exr => exr::meta::MetaData::read_from_file(path, false)
+            .ok()
+            .and_then(|meta| {
+                meta.headers
+                    .iter()
+                    .map(|h| (h.layer_size.width() as u64, h.layer_size.height() as u64))
+                    .max_by_key(|(w, h)| w.saturating_mul(*h))
+            }),
+        FileFormat::Npy => std::fs::read(path).ok().and_then(|bytes| {
+            let npy = npyz::NpyFile::new(&bytes[..]).ok()?;
             let shape = npy.shape();
             let rows = shape.first().copied().unwrap_or(1);
             let cols = shape.iter().skip(1).fold(1u64, |a, &d| a.saturating_mul(d));
-            Ok(Some((cols, rows)))
-        }
-    }
+            Some((cols, rows))
+        }),
+    })
 }
 
 #[cfg(test)]
@@ -179,22 +189,38 @@ mod tests {
     #[test]
     fn names_are_sanitised_and_never_reused() {
         let d = BytesDir::new().unwrap();
-        let a = d.put("../../etc/passwd", b"x").unwrap();
-        let b = d.put("passwd", b"y").unwrap();
-        assert_eq!(a.parent(), Some(d.dir.path()));
-        assert_eq!(a.file_name().unwrap(), "passwd");
-        assert_eq!(b.file_name().unwrap(), "1-passwd");
-        assert_eq!(d.put("", b"z").unwrap().file_name().unwrap(), "upload");
+        let a = d.put("rgb", "../../etc/passwd", b"x").unwrap();
+        let b = d.put("rgb", "passwd", b"y").unwrap();
+        let c = d.put("depth", "passwd", b"z").unwrap();
+        assert_eq!(a, d.dir.path().join("rgb/passwd"));
+        assert_eq!(b, d.dir.path().join("rgb/1-passwd"));
+        assert_eq!(c, d.dir.path().join("depth/passwd"));
+        assert_eq!(d.put("x", "", b"z").unwrap().file_name().unwrap(), "upload");
         assert_eq!(
-            d.put("a b?.png", b"z").unwrap().file_name().unwrap(),
+            d.put("x", "a b?.png", b"z").unwrap().file_name().unwrap(),
             "a_b_.png"
+        );
+    }
+
+    #[test]
+    fn messages_name_the_files_as_the_client_does() {
+        let d = BytesDir::new().unwrap();
+        let rgb = d.put("rgb", "same.png", b"x").unwrap();
+        let depth = d.put("depth", "same.png", b"y").unwrap();
+        let e = Error::file(
+            &depth,
+            format!("is 1x1 but the RGB image {} is 2x2", rgb.display()),
+        );
+        assert_eq!(
+            d.client_error(e).to_string(),
+            "same.png: is 1x1 but the RGB image same.png is 2x2"
         );
     }
 
     #[test]
     fn a_claimed_size_over_the_limit_is_refused_before_decoding() {
         let d = BytesDir::new().unwrap();
-        let path = d.unused_path("big.png");
+        let path = d.unused_path("depth", "big.png");
         write_png_u16(&path, 300, 200, &vec![0; 300 * 200], &[]).unwrap();
         d.check_claimed_size(&path, 60_000).unwrap();
         let e = d.check_claimed_size(&path, 59_999).unwrap_err().to_string();

@@ -166,7 +166,7 @@ pub fn encode(
     let mut parts = Vec::new();
     if outputs.depth {
         let filename = format!("depth.{}", format.extension());
-        let path = dir.unused_path(&filename);
+        let path = dir.unused_path("out", &filename);
         let d = frame.completed;
         match format {
             DepthFormat::Exr => write_depth_exr(&path, d, &[]),
@@ -190,7 +190,7 @@ pub fn encode(
         });
     }
     if outputs.preview {
-        let path = dir.unused_path("preview.png");
+        let path = dir.unused_path("out", "preview.png");
         write_depth_preview(&path, frame.raw, frame.completed, None, &[]).map_err(fail)?;
         parts.push(Part {
             name: "preview",
@@ -200,7 +200,7 @@ pub fn encode(
         });
     }
     if let (true, Some(k)) = (outputs.points, frame.camera) {
-        let path = dir.unused_path("points.ply");
+        let path = dir.unused_path("out", "points.ply");
         // As `dcirnet complete --ply`: the completed depth clamped at 0.
         let c = frame.completed;
         let clamped = DepthMap::new(

@@ -251,12 +251,12 @@ async fn blocking<T: Send + 'static>(
 /// The form's files decoded by the command line's readers.
 fn decode(form: FrameForm, max_pixels: u64) -> Result<Decoded, ApiError> {
     let dir = BytesDir::new().map_err(|e| ApiError::internal(e.to_string()))?;
-    let put = |name: &str, bytes: &[u8]| {
-        dir.put(name, bytes)
+    let put = |slot: &str, name: &str, bytes: &[u8]| {
+        dir.put(slot, name, bytes)
             .map_err(|e| ApiError::internal(e.to_string()))
     };
-    let rgb_path = put(&form.rgb.name, &form.rgb.bytes)?;
-    let depth_path = put(&form.depth.name, &form.depth.bytes)?;
+    let rgb_path = put("rgb", &form.rgb.name, &form.rgb.bytes)?;
+    let depth_path = put("depth", &form.depth.name, &form.depth.bytes)?;
     for p in [&rgb_path, &depth_path] {
         dir.check_claimed_size(p, max_pixels).map_err(|e| match e {
             dcirnet::Error::File { ref reason, .. } if reason.contains("over the limit") => {
@@ -275,7 +275,7 @@ fn decode(form: FrameForm, max_pixels: u64) -> Result<Decoded, ApiError> {
     let spec = match (&form.camera, &form.intrinsics) {
         (Some(k), _) => Some(CameraSpec::PerFrame(*k)),
         (None, Some(file)) => {
-            let path = put(&file.name, &file.bytes)?;
+            let path = put("intrinsics", &file.name, &file.bytes)?;
             let k = Intrinsics::read(&path, TRANSCG_RESOLUTION)
                 .map_err(|e| ApiError::bad_request(dir.client_error(e).to_string()))?;
             Some(CameraSpec::File(k))
