@@ -7,7 +7,10 @@
 //! `--url URL` loads a server that is already running (no RSS unless `--pid`; the reference is
 //! then the first reply); otherwise a server is started on 127.0.0.1 with a port the OS picks,
 //! from the `dcirnet` binary next to this one (`--bin` to choose). Bounded in count (C·R) and in
-//! time (`--max-seconds`, default 900: clients stop sending past it).
+//! time (`--max-seconds`, default 900: clients stop sending past it). The server it starts gets
+//! `--timeout` `--server-timeout` (default 900 s): a loaded CPU adapter queues C frames of
+//! seconds each. The command line's batch runs on `--cli-copies` copies (default: as many as
+//! were sent; `--no-cli` skips it).
 
 #[path = "../../tests/support/serve_client.rs"]
 mod serve_client;
@@ -31,7 +34,8 @@ struct Options {
     rgb: PathBuf,
     depth: PathBuf,
     max_seconds: f64,
-    cli_batch: bool,
+    server_timeout: f64,
+    cli_copies: Option<usize>,
 }
 
 fn options(args: &[String]) -> Result<Options, String> {
@@ -67,7 +71,14 @@ fn options(args: &[String]) -> Result<Options, String> {
         max_seconds: flag(args, "--max-seconds").map_or(Ok(900.0), |v| {
             v.parse().map_err(|_| format!("--max-seconds {v:?}"))
         })?,
-        cli_batch: !args.iter().any(|a| a == "--no-cli"),
+        server_timeout: flag(args, "--server-timeout").map_or(Ok(900.0), |v| {
+            v.parse().map_err(|_| format!("--server-timeout {v:?}"))
+        })?,
+        cli_copies: if args.iter().any(|a| a == "--no-cli") {
+            None
+        } else {
+            Some(num("--cli-copies", 0)?)
+        },
     })
 }
 
@@ -109,6 +120,12 @@ fn spawn_server(bin: &Path, max_queue: usize) -> Result<(Child, SocketAddr), Str
         .next()
         .and_then(|a| a.trim().parse().ok())
         .ok_or_else(|| format!("no address in {line:?}"))?;
+    wait_ready(addr)?;
+    Ok((child, addr))
+}
+
+/// Polls `/healthz` until it answers 200 (30 min at most: a cold shader cache on lavapipe).
+fn wait_ready(addr: SocketAddr) -> Result<(), String> {
     let start = Instant::now();
     while serve_client::http(addr, b"GET /healthz HTTP/1.1\r\n\r\n").status != 200 {
         if start.elapsed() > Duration::from_secs(1800) {
@@ -120,7 +137,7 @@ fn spawn_server(bin: &Path, max_queue: usize) -> Result<(Child, SocketAddr), Str
         "server ready at {addr} after {:.1} s",
         start.elapsed().as_secs_f64()
     );
-    Ok((child, addr))
+    Ok(())
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -186,10 +203,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
         read(&o.depth)?,
     );
     let (mut child, addr, pid) = match o.url {
-        Some(a) => (None, a, o.pid),
+        Some(a) => {
+            wait_ready(a)?;
+            (None, a, o.pid)
+        }
         None => {
             // Room for every client: overflow is not what this measures.
-            let (c, a) = spawn_server(&o.bin, o.clients)?;
+            let (c, a) = spawn_server(&o.bin, o.clients, o.server_timeout)?;
             let pid = c.id();
             (Some(c), a, Some(pid))
         }
@@ -321,8 +341,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .status();
         let _ = c.wait();
     }
-    if o.cli_batch {
-        let n = o.requests;
+    if let Some(copies) = o.cli_copies {
+        // As many frames as the clients sent, unless told.
+        let n = if copies > 0 { copies } else { sent.max(1) };
         let one = cli_batch(&o.bin, &o.rgb, &o.depth, 1)?;
         let many = cli_batch(&o.bin, &o.rgb, &o.depth, n)?;
         println!(

@@ -20,7 +20,7 @@
 //!   specular and diffuse objects, D435-like raw depth) in the TransCG layout; `synth --sample
 //!   DIR` writes the README's sample frame, `synth --preview PNG` a contact sheet.
 //! - `load [--clients C] [--requests R] [--url http://IP:PORT [--pid PID]] [--bin DCIRNET]
-//!   [--rgb F --depth F] [--max-seconds S] [--no-cli]`: a load test of `dcirnet serve` (every
+//!   [--rgb F --depth F] [--max-seconds S] [--server-timeout S] [--cli-copies N | --no-cli]`: a load test of `dcirnet serve` (every
 //!   reply checked), next to the command line's batch mode on the same frames.
 
 mod bench_backbone;
