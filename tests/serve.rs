@@ -216,7 +216,7 @@ fn the_depth_equals_the_command_lines_bit_for_bit_in_every_format() {
         } else {
             0.0
         };
-        assert_eq!(*p, want as f32);
+        assert_eq!(*p, want);
     }
 }
 

@@ -97,7 +97,7 @@ fn rss_mib(pid: u32) -> Option<f64> {
 }
 
 /// Starts a server and waits until it is ready.
-fn spawn_server(bin: &Path, max_queue: usize) -> Result<(Child, SocketAddr), String> {
+fn spawn_server(bin: &Path, max_queue: usize, timeout: f64) -> Result<(Child, SocketAddr), String> {
     let mut child = Command::new(bin)
         .args([
             "serve",
@@ -106,6 +106,7 @@ fn spawn_server(bin: &Path, max_queue: usize) -> Result<(Child, SocketAddr), Str
             "--max-queue",
             &max_queue.to_string(),
         ])
+        .args(["--timeout", &timeout.to_string()])
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
