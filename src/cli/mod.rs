@@ -9,3 +9,4 @@ pub mod outputs;
 pub mod pairing;
 pub mod progress;
 pub mod runner;
+pub mod serve;

@@ -26,6 +26,9 @@
 //!   [--threads T]`: a deterministic synthetic RGB-D dataset (tabletop scenes with transparent,
 //!   specular and diffuse objects, D435-like raw depth) in the TransCG layout; `synth --sample
 //!   DIR` writes the README's sample frame, `synth --preview PNG` a contact sheet.
+//! - `load [--clients C] [--requests R] [--url http://IP:PORT [--pid PID]] [--bin DCIRNET]
+//!   [--rgb F --depth F] [--max-seconds S] [--server-timeout S] [--cli-copies N | --no-cli]`: a load test of `dcirnet serve` (every
+//!   reply checked), next to the command line's batch mode on the same frames.
 
 mod bench_backbone;
 mod bench_conv;
@@ -34,6 +37,7 @@ mod bench_heads;
 mod bench_model;
 mod interop;
 mod jit;
+mod load;
 mod parity;
 mod pipelines;
 mod synth;
@@ -50,6 +54,7 @@ fn main() {
         Some("synth") => synth::run(&args[1..]),
         Some("pipelines") => pipelines::run(&args[1..]),
         Some("jit") => jit::run(&args[1..]),
+        Some("load") => load::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -64,7 +69,8 @@ fn main() {
         _ => Err(
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
              | cargo xtask pipelines [...] | cargo xtask jit KEY... \
-             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
+             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
+             | cargo xtask load [--clients C] [--requests R] [...]"
                 .to_string(),
         ),
     };
