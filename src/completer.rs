@@ -10,6 +10,7 @@ use crate::model::DcirNet;
 use crate::ops::prepare_input::prepare_input;
 use crate::ops::resize::resize;
 use crate::ops::texture_io::{self, TextureIo};
+use crate::warning::Warning;
 
 /// How to prepare a [`DepthCompleter`].
 #[derive(Clone, Debug)]
@@ -49,6 +50,10 @@ pub struct Completion {
     pub coarse: Vec<f32>,
     /// α, β, φ at the network size (`[H·W·3]` each), when asked for.
     pub debug: Option<[Vec<f32>; 3]>,
+    /// What the caller should know about this frame: [`Warning::NoValidDepth`] (filled in by
+    /// [`DepthCompleter::complete`], which sees the raw depth; not by
+    /// [`DepthCompleter::read_results`] after texture inputs) and [`Warning::NonFiniteOutput`].
+    pub warnings: Vec<Warning>,
 }
 
 /// The inputs of one frame, for [`DepthCompleter::encode`]: the host's textures, or the
@@ -388,7 +393,17 @@ impl DepthCompleter {
                     label: Some("dcirnet"),
                 });
         self.encode(&mut encoder, FrameInput::Buffers, None)?;
-        self.read_results(encoder)
+        let mut out = self.read_results(encoder)?;
+        let range = self.options.depth_range;
+        if !depth.iter().any(|&d| range.contains(d)) {
+            out.warnings.insert(
+                0,
+                Warning::NoValidDepth {
+                    pixels: depth.len(),
+                },
+            );
+        }
+        Ok(out)
     }
 
     /// Submits `encoder` (already holding this completer's work) and reads the results back.
@@ -410,10 +425,20 @@ impl DepthCompleter {
                 got.next().unwrap_or_default(),
             ]
         });
+        let non_finite = depth.iter().filter(|d| !d.is_finite()).count();
+        let warnings = if non_finite > 0 {
+            vec![Warning::NonFiniteOutput {
+                pixels: non_finite,
+                of: depth.len(),
+            }]
+        } else {
+            Vec::new()
+        };
         Ok(Completion {
             depth,
             coarse,
             debug,
+            warnings,
         })
     }
 }

@@ -39,9 +39,41 @@ pub enum Error {
     /// Data handed to the graph does not match the tensor it is meant for.
     #[error("tensor '{name}': {reason}")]
     Tensor { name: String, reason: String },
-    /// A shape or configuration that the network cannot run with.
+    /// A shape that the network or a function cannot work with (mismatched sizes, empty maps).
     #[error("invalid shape: {0}")]
     Shape(String),
+    /// A function or command-line argument outside what it accepts (a negative tolerance, a
+    /// zero limit, a depth scale that is not a positive number).
+    #[error("invalid argument {name}: {reason}")]
+    Argument {
+        /// The argument, as the caller knows it (`--tol`, `units_per_metre`).
+        name: String,
+        /// What is wrong and what is accepted.
+        reason: String,
+    },
+    /// A network configuration that dcirnet refuses: a value outside its allowed range,
+    /// inconsistent lists, malformed JSON (then `source` holds the parser's error), or a preset
+    /// name that does not exist.
+    #[error("{}configuration: {reason}", origin.as_ref().map(|p| format!("{}: ", p.display())).unwrap_or_default())]
+    Config {
+        /// The weights file it came from, when there is one.
+        origin: Option<PathBuf>,
+        /// The value, its allowed range and what it was.
+        reason: String,
+        /// The JSON parser's error, for malformed JSON.
+        #[source]
+        source: Option<serde_json::Error>,
+    },
+    /// An environment variable whose value dcirnet cannot use.
+    #[error("environment variable {name}='{value}': {reason}")]
+    Environment {
+        /// The variable (`WGPU_BACKEND`, `DCIRNET_PROFILE`).
+        name: &'static str,
+        /// Its value.
+        value: String,
+        /// What is wrong and what is accepted.
+        reason: String,
+    },
     /// A file could not be read or written.
     #[error("{}: {reason}", path.display())]
     File { path: PathBuf, reason: String },
@@ -57,5 +89,35 @@ impl Error {
             path: path.into(),
             reason: reason.into(),
         }
+    }
+
+    /// An [`Error::Argument`]: the argument's name and what is wrong with it.
+    pub fn argument(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::Argument {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`Error::Config`] with no file and no underlying cause.
+    pub fn config(reason: impl Into<String>) -> Self {
+        Error::Config {
+            origin: None,
+            reason: reason.into(),
+            source: None,
+        }
+    }
+
+    /// This error and its chain of causes, `: `-separated, on one line (what the command line
+    /// prints).
+    pub fn one_line(&self) -> String {
+        let mut msg = self.to_string();
+        let mut cause = std::error::Error::source(self);
+        while let Some(c) = cause {
+            msg.push_str(": ");
+            msg.push_str(&c.to_string());
+            cause = c.source();
+        }
+        msg.replace(['\n', '\r'], " ")
     }
 }

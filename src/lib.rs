@@ -9,7 +9,9 @@
 //! - [`graph`]: tensors, nodes, the memory plan and the recordable [`graph::PreparedGraph`];
 //! - [`ops`]: the kernels, one family per file; [`cpu`]: their CPU oracles;
 //! - [`io`]: depth maps, images, resizes, previews, point clouds, atomic writes;
-//! - [`eval`]: the DREDS and TransCG metrics and dataset readers.
+//! - [`eval`]: the DREDS and TransCG metrics and dataset readers;
+//! - [`warning`]: what a result carries when its input was degenerate;
+//! - [`testing`]: the mutation fuzzer of the loaders (for the test suite and `cargo xtask fuzz`).
 
 pub mod completer;
 pub mod context;
@@ -21,9 +23,12 @@ pub mod io;
 pub mod model;
 pub mod ops;
 pub mod shader;
+pub mod testing;
+pub mod warning;
 
 pub use completer::{CompleterOptions, Completion, DepthCompleter, FrameInput};
 pub use context::{ContextOptions, GpuContext, KernelProfile};
 pub use error::{Error, Result};
 pub use model::{DcirConfig, DcirNet};
+pub use warning::Warning;
 pub use wgpu;

@@ -195,9 +195,10 @@ fn compare(
     depth_scale: f32,
 ) -> dcirnet::Result<bool> {
     if !(tol.is_finite() && tol >= 0.0) {
-        return Err(dcirnet::Error::Shape(format!(
-            "--tol must be a finite number of metres ≥ 0, got {tol}"
-        )));
+        return Err(dcirnet::Error::argument(
+            "--tol",
+            format!("must be a finite number of metres ≥ 0, got {tol}"),
+        ));
     }
     let opts = DepthReadOptions {
         units_per_metre: depth_scale,
@@ -309,8 +310,7 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             // One line, whatever the underlying library's message looks like.
-            let msg = e.to_string().replace(['\n', '\r'], " ");
-            eprintln!("dcirnet: {msg}");
+            eprintln!("dcirnet: {}", e.one_line());
             ExitCode::from(2)
         }
     }

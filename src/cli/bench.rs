@@ -92,10 +92,10 @@ fn synthetic_frame(h: usize, w: usize) -> (Vec<u8>, Vec<f32>) {
 pub fn bench(args: &BenchArgs) -> Result<String> {
     let (h, w) = args.size;
     if args.runs == 0 {
-        return Err(Error::Shape("--runs must be at least 1".into()));
+        return Err(Error::argument("--runs", "must be at least 1"));
     }
     if h == 0 || w == 0 {
-        return Err(Error::Shape(format!("--size {h} {w} is empty")));
+        return Err(Error::argument("--size", format!("{h} {w} is empty")));
     }
     let path = weights_path(args.weights)?;
     let t = Instant::now();

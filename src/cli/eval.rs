@@ -175,9 +175,22 @@ fn open(args: &EvalArgs) -> Result<(Data, String)> {
 /// Runs the evaluation; returns what to print on stdout.
 pub fn eval(args: &EvalArgs) -> Result<String> {
     if args.limit == Some(0) {
-        return Err(Error::Shape("--limit must be at least 1".into()));
+        return Err(Error::argument("--limit", "must be at least 1"));
     }
     let (data, what) = open(args)?;
+    if data.len() == 0 {
+        let split = match args.dataset {
+            DatasetKind::Transcg => format!(
+                "the TransCG {} split (metadata.json lists no frame)",
+                args.split.unwrap_or(SplitArg::Test).name()
+            ),
+            DatasetKind::Dreds => "the DREDS split".into(),
+        };
+        return Err(Error::file(
+            args.root,
+            format!("{split} has no samples; nothing to evaluate"),
+        ));
+    }
     let protocol = data.protocol();
     let n = args.limit.map_or(data.len(), |l| l.min(data.len()));
     let mut predictor = Predictor::new(args.method, args.weights)?;

@@ -26,6 +26,9 @@ impl FrameRunner {
         depth_range: DepthRange,
     ) -> Result<Self> {
         let net = DcirNet::open(weights)?;
+        for w in net.warnings() {
+            warn(&format!("{}: {w}", weights.display()));
+        }
         let ctx = GpuContext::new()?;
         Ok(FrameRunner {
             ctx,
@@ -56,7 +59,7 @@ impl FrameRunner {
     }
 
     /// Completes one frame: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`; returns the
-    /// completed depth at the frame size.
+    /// completed depth at the frame size, after printing the frame's warnings on stderr.
     pub fn complete(
         &mut self,
         height: usize,
@@ -64,7 +67,11 @@ impl FrameRunner {
         rgb: &[u8],
         depth: &[f32],
     ) -> Result<Vec<f32>> {
-        Ok(self.completer(height, width)?.complete(rgb, depth)?.depth)
+        let out = self.completer(height, width)?.complete(rgb, depth)?;
+        for w in &out.warnings {
+            warn(&w.to_string());
+        }
+        Ok(out.depth)
     }
 
     /// How many completers were prepared so far (one per change of frame size).
@@ -76,4 +83,9 @@ impl FrameRunner {
     pub fn net_size(&self) -> Option<(usize, usize)> {
         self.net_size
     }
+}
+
+/// Prints one warning line on stderr (`dcirnet: warning: ...`).
+pub fn warn(message: &str) {
+    eprintln!("dcirnet: warning: {}", message.replace(['\n', '\r'], " "));
 }

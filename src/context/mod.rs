@@ -30,16 +30,50 @@ impl ContextOptions {
         let profile = match KernelProfile::from_env() {
             None => None,
             Some(Ok(p)) => Some(p),
-            Some(Err(e)) => return Err(Error::NoAdapter(format!("DCIRNET_PROFILE: {e}"))),
+            Some(Err(e)) => {
+                return Err(Error::Environment {
+                    name: "DCIRNET_PROFILE",
+                    value: std::env::var("DCIRNET_PROFILE").unwrap_or_default(),
+                    reason: e.to_string(),
+                })
+            }
+        };
+        let backends = match std::env::var("WGPU_BACKEND") {
+            Ok(v) if !v.trim().is_empty() => Some(parse_backends(&v)?),
+            _ => None,
         };
         Ok(ContextOptions {
-            backends: wgpu::Backends::from_env(),
+            backends,
             adapter_name: std::env::var("WGPU_ADAPTER_NAME")
                 .ok()
                 .filter(|s| !s.is_empty()),
             profile,
         })
     }
+}
+
+/// The backend names `WGPU_BACKEND` accepts (wgpu's own spellings), comma-separated and
+/// case-insensitive; unlike wgpu's parser, an unknown name is an error rather than ignored.
+pub const BACKEND_NAMES: &str = "vulkan (vk), metal (mtl), dx12 (d3d12), gl (gles, opengl), webgpu";
+
+/// Parses a `WGPU_BACKEND` value (see [`BACKEND_NAMES`]).
+pub fn parse_backends(value: &str) -> Result<wgpu::Backends> {
+    let mut backends = wgpu::Backends::empty();
+    for name in value.split(',') {
+        let one = wgpu::Backends::from_comma_list(name);
+        if one.is_empty() {
+            return Err(Error::Environment {
+                name: "WGPU_BACKEND",
+                value: value.to_string(),
+                reason: format!(
+                    "unknown backend '{}'; known: {BACKEND_NAMES}",
+                    name.trim()
+                ),
+            });
+        }
+        backends |= one;
+    }
+    Ok(backends)
 }
 
 /// A device, its queue, the kernel profile in use and the pipelines built on it.
@@ -246,4 +280,23 @@ async fn choose_adapter(
     }
     adapters.sort_by_key(|a| rank(&a.get_info()));
     Ok(adapters.remove(0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backend_names() {
+        assert_eq!(parse_backends("vulkan").unwrap(), wgpu::Backends::VULKAN);
+        assert_eq!(
+            parse_backends("GL, vk").unwrap(),
+            wgpu::Backends::GL | wgpu::Backends::VULKAN
+        );
+        let e = parse_backends("vulkan,cuda").unwrap_err().to_string();
+        assert!(
+            e.starts_with("environment variable WGPU_BACKEND='vulkan,cuda': unknown backend 'cuda'; known: vulkan"),
+            "{e}"
+        );
+    }
 }

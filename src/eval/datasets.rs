@@ -41,7 +41,7 @@ use crate::io::depth::{pick_depth_channel, read_depth_png_units, DepthMap};
 use crate::io::exr::read_exr;
 use crate::io::image::{read_gray_png, read_rgb, RgbImage};
 use crate::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
-use crate::io::npy::io_reason;
+use crate::io::limits::read_text;
 use crate::io::resize::resize_nearest;
 use crate::model::input::{sanitize_depth, DepthRange};
 use std::collections::HashMap;
@@ -319,7 +319,12 @@ fn read_dreds_mask(path: &Path) -> Result<(u32, u32, Vec<i64>)> {
 /// `_meta.txt`: instance index → material (a later line for the same index wins, as in
 /// SwinDRNet's assignment loop).
 pub fn read_dreds_meta(path: &Path) -> Result<HashMap<i64, i64>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, io_reason(&e)))?;
+    parse_dreds_meta(&read_text(path)?, path)
+}
+
+/// [`read_dreds_meta`] on a `_meta.txt` held in memory; `origin` names it in errors.
+pub fn parse_dreds_meta(text: &str, origin: &Path) -> Result<HashMap<i64, i64>> {
+    let path = origin;
     let mut out = HashMap::new();
     for (n, line) in text.lines().enumerate() {
         let words: Vec<&str> = line.split_whitespace().collect();
@@ -548,9 +553,68 @@ pub struct TransCgDataset {
     opts: TransCgOptions,
 }
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, io_reason(&e)))?;
-    serde_json::from_str(&text).map_err(|e| Error::file(path, format!("not valid JSON: {e}")))
+fn parse_json(bytes: &[u8], path: &Path) -> Result<serde_json::Value> {
+    serde_json::from_slice(bytes).map_err(|e| Error::file(path, format!("not valid JSON: {e}")))
+}
+
+/// What the root `metadata.json` of TransCG says about a split: its scene ids and its total
+/// number of samples (`{split}_samples`). `origin` names the bytes in errors.
+pub fn parse_transcg_root_metadata(
+    bytes: &[u8],
+    origin: &Path,
+    split: Split,
+) -> Result<(Vec<u64>, u64)> {
+    let meta = parse_json(bytes, origin)?;
+    let scenes = json_ids(origin, &meta, split.key())?
+        .iter()
+        .map(|scene| {
+            scene.parse().map_err(|_| {
+                Error::file(origin, format!("scene id {scene} is not an integer"))
+            })
+        })
+        .collect::<Result<Vec<u64>>>()?;
+    let expected = json_u64(origin, &meta, &format!("{}_samples", split.key()))?;
+    Ok((scenes, expected))
+}
+
+/// The perspectives a TransCG scene's `metadata.json` lists for each camera (D435, L515),
+/// checking that the scene belongs to `split` and that every perspective is a plain directory
+/// name (no path separator, not `..`). `origin` names the bytes in errors.
+pub fn parse_transcg_scene_metadata(
+    bytes: &[u8],
+    origin: &Path,
+    split: Split,
+) -> Result<[Vec<String>; 2]> {
+    let sm = parse_json(bytes, origin)?;
+    let s_split = json_field(origin, &sm, "split")?.as_str().unwrap_or("");
+    if s_split != split.key() {
+        return Err(Error::file(
+            origin,
+            format!(
+                "scene split is \"{s_split}\" but root metadata lists it under \"{}\"",
+                split.key()
+            ),
+        ));
+    }
+    let list = |camera: TransCgCamera| -> Result<Vec<String>> {
+        let key = format!("{}_valid_perspective_list", camera.name());
+        let ids = json_ids(origin, &sm, &key)?;
+        for p in &ids {
+            let mut parts = Path::new(p).components();
+            let plain = matches!(
+                (parts.next(), parts.next()),
+                (Some(std::path::Component::Normal(_)), None)
+            );
+            if !plain {
+                return Err(Error::file(
+                    origin,
+                    format!("field \"{key}\" holds {p:?}, not a perspective directory name"),
+                ));
+            }
+        }
+        Ok(ids)
+    };
+    Ok([list(TransCgCamera::D435)?, list(TransCgCamera::L515)?])
 }
 
 fn json_field<'a>(
@@ -594,31 +658,15 @@ impl TransCgDataset {
     /// intrinsics.
     pub fn open(root: &Path, split: Split, opts: &TransCgOptions) -> Result<Self> {
         let meta_path = root.join("metadata.json");
-        let meta = read_json(&meta_path)?;
-        let scenes = json_ids(&meta_path, &meta, split.key())?;
-        let expected = json_u64(&meta_path, &meta, &format!("{}_samples", split.key()))?;
+        let (scenes, expected) =
+            parse_transcg_root_metadata(read_text(&meta_path)?.as_bytes(), &meta_path, split)?;
         let mut frames = Vec::new();
         let mut total = 0u64;
-        for scene in &scenes {
-            let k: u64 = scene.parse().map_err(|_| {
-                Error::file(&meta_path, format!("scene id {scene} is not an integer"))
-            })?;
+        for &k in &scenes {
             let dir = root.join(format!("scene{k}"));
             let sp = dir.join("metadata.json");
-            let sm = read_json(&sp)?;
-            let s_split = json_field(&sp, &sm, "split")?.as_str().unwrap_or("");
-            if s_split != split.key() {
-                return Err(Error::file(
-                    &sp,
-                    format!(
-                        "scene split is \"{s_split}\" but root metadata lists it under \"{}\"",
-                        split.key()
-                    ),
-                ));
-            }
-            for camera in [TransCgCamera::D435, TransCgCamera::L515] {
-                let key = format!("{}_valid_perspective_list", camera.name());
-                let list = json_ids(&sp, &sm, &key)?;
+            let lists = parse_transcg_scene_metadata(read_text(&sp)?.as_bytes(), &sp, split)?;
+            for (camera, list) in [TransCgCamera::D435, TransCgCamera::L515].into_iter().zip(lists) {
                 total += list.len() as u64;
                 let wanted = match camera {
                     TransCgCamera::D435 => opts.d435,

@@ -8,7 +8,10 @@
 //!   counts as over the tolerance and is left out of the max/mean/PSNR figures.
 //!
 //! PSNR is `10·log10(peak² / MSE)` over the comparable pixels, with `peak` the largest finite
-//! `|a|` of the reference map (`inf` when the maps are equal).
+//! `|value|` of either map (so an all-zero map against a non-zero one has a finite PSNR). It is
+//! `inf` when every comparable pixel is equal, and NaN (printed as undefined) when no pixel is
+//! comparable. The maps are **identical** only when every pixel is equal: no error and no
+//! validity mismatch ([`Comparison::identical`]).
 //!
 //! ```
 //! use dcirnet::io::compare::compare_depth;
@@ -45,9 +48,12 @@ pub struct Comparison {
     pub over_tolerance: usize,
     /// Pixels finite in one map and not in the other.
     pub mismatched: usize,
-    /// Peak signal-to-noise ratio, dB (`inf` for equal maps).
+    /// Pixels compared by value (all but the mismatched ones).
+    pub comparable: usize,
+    /// Peak signal-to-noise ratio over the comparable pixels, dB (`inf` when they are all
+    /// equal, NaN when there are none).
     pub psnr: f64,
-    /// The PSNR's peak: the largest finite `|a|`, metres.
+    /// The PSNR's peak: the largest finite `|value|` of either map, metres.
     pub peak: f64,
     /// Per-pixel absolute error (`inf` at validity mismatches), row-major.
     #[serde(skip)]
@@ -60,6 +66,11 @@ impl Comparison {
         self.over_tolerance == 0
     }
 
+    /// Whether every pixel is equal (by value, or both NaN, or the same infinity).
+    pub fn identical(&self) -> bool {
+        self.mismatched == 0 && self.max_abs == 0.0
+    }
+
     /// All pixels.
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
@@ -69,9 +80,10 @@ impl Comparison {
 /// Compares `b` against the reference `a` (same size required) with tolerance `tol` metres.
 pub fn compare_depth(a: &DepthMap, b: &DepthMap, tol: f64) -> Result<Comparison> {
     if !(tol.is_finite() && tol >= 0.0) {
-        return Err(Error::Shape(format!(
-            "tolerance must be a finite number ≥ 0, got {tol}"
-        )));
+        return Err(Error::argument(
+            "tolerance",
+            format!("must be a finite number ≥ 0, got {tol}"),
+        ));
     }
     if a.size() != b.size() {
         return Err(Error::Shape(format!(
@@ -84,8 +96,10 @@ pub fn compare_depth(a: &DepthMap, b: &DepthMap, tol: f64) -> Result<Comparison>
     let (mut over, mut mismatched) = (0usize, 0usize);
     let mut peak = 0.0f64;
     for (&x, &y) in a.metres.iter().zip(&b.metres) {
-        if x.is_finite() {
-            peak = peak.max((x as f64).abs());
+        for v in [x, y] {
+            if v.is_finite() {
+                peak = peak.max((v as f64).abs());
+            }
         }
         let e = if x.is_finite() && y.is_finite() {
             (x as f64 - y as f64).abs()
@@ -108,7 +122,11 @@ pub fn compare_depth(a: &DepthMap, b: &DepthMap, tol: f64) -> Result<Comparison>
     }
     let mean_abs = if n > 0 { sum / n as f64 } else { 0.0 };
     let mse = if n > 0 { sum_sq / n as f64 } else { 0.0 };
-    let psnr = if mse == 0.0 {
+    // With no comparable pixel there is no PSNR; with peak > 0 whenever mse > 0 (the peak
+    // bounds every finite value), the ratio below is finite and positive.
+    let psnr = if n == 0 {
+        f64::NAN
+    } else if mse == 0.0 {
         f64::INFINITY
     } else {
         10.0 * (peak * peak / mse).log10()
@@ -121,6 +139,7 @@ pub fn compare_depth(a: &DepthMap, b: &DepthMap, tol: f64) -> Result<Comparison>
         mean_abs,
         over_tolerance: over,
         mismatched,
+        comparable: n,
         psnr,
         peak,
         errors,
@@ -184,8 +203,16 @@ impl std::fmt::Display for Comparison {
             "validity mismatches (finite in one map only): {}",
             self.mismatched
         )?;
-        if self.psnr.is_infinite() {
+        if self.psnr.is_nan() {
+            writeln!(f, "PSNR: undefined (no pixel is comparable)")?;
+        } else if self.identical() {
             writeln!(f, "PSNR: inf dB (identical)")?;
+        } else if self.psnr.is_infinite() {
+            writeln!(
+                f,
+                "PSNR: inf dB over the {} comparable pixels (not identical: {} validity mismatches)",
+                self.comparable, self.mismatched
+            )?;
         } else {
             writeln!(f, "PSNR: {:.2} dB (peak {:.4} m)", self.psnr, self.peak)?;
         }
@@ -219,6 +246,34 @@ mod tests {
         assert_eq!(c.errors[3], f32::INFINITY);
         assert!(!c.within_tolerance());
         assert!(compare_depth(&a, &b, 0.6).unwrap().over_tolerance == 1);
+    }
+
+    #[test]
+    fn totally_different_maps_are_not_identical() {
+        let zeros = DepthMap::zeros(3, 1);
+        let ones = DepthMap::new(3, 1, vec![1.0, 2.0, 3.0]).unwrap();
+        let nans = DepthMap::new(3, 1, vec![f32::NAN; 3]).unwrap();
+        // All zeros as the reference, non-zero compared: the peak comes from either map.
+        let c = compare_depth(&zeros, &ones, 0.1).unwrap();
+        assert!(!c.identical());
+        assert_eq!(c.peak, 3.0);
+        assert!((c.psnr - 10.0 * (9.0f64 / (14.0 / 3.0)).log10()).abs() < 1e-9, "{}", c.psnr);
+        assert!(!c.to_string().contains("identical"), "{c}");
+        // All NaN against finite: nothing comparable, no PSNR.
+        for (a, b) in [(&nans, &zeros), (&zeros, &nans)] {
+            let c = compare_depth(a, b, 0.1).unwrap();
+            assert!(c.psnr.is_nan() && !c.identical());
+            assert_eq!((c.comparable, c.mismatched), (0, 3));
+            assert!(c.to_string().contains("PSNR: undefined"), "{c}");
+        }
+        // Equal where comparable, but one validity mismatch.
+        let mut partly = ones.clone();
+        partly.metres[0] = f32::NAN;
+        let c = compare_depth(&ones, &partly, 0.1).unwrap();
+        assert!(c.psnr.is_infinite() && !c.identical());
+        assert!(c.to_string().contains("not identical: 1 validity mismatches"), "{c}");
+        // Both all NaN: equal everywhere.
+        assert!(compare_depth(&nans, &nans, 0.0).unwrap().identical());
     }
 
     #[test]

@@ -14,7 +14,9 @@
 //!
 //! Refused, each with a one-line [`Error::File`] naming the file: 8-bit PNGs (a depth map
 //! quantised to 256 levels is never right), colour PNGs, EXR files with no channel that can
-//! be depth, arrays that are not 2-D, empty images and corrupt or truncated files.
+//! be depth, arrays that are not 2-D, empty images, images larger than [`crate::io::limits`]
+//! allows (checked on the header, before decoding), and corrupt or truncated files.
+//! [`read_depth_bytes`] reads from memory.
 //!
 //! Completed depth is written by [`write_depth_exr`]: one float32 channel named `Z`, the
 //! channel name OpenEXR reserves for depth (what compositing tools, `exrheader` and OpenCV's
@@ -33,8 +35,10 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::io::exr::{read_exr, write_exr, ExrImage};
-use crate::io::npy::{io_reason, read_npy, NpyDtype};
+use crate::io::exr::{read_exr_bytes, write_exr, ExrImage};
+use crate::io::image::{decode_image, read_file};
+use crate::io::limits::check_image_size;
+use crate::io::npy::{io_reason, read_npy_bytes, NpyDtype};
 use std::path::Path;
 
 /// A depth map in metres, row-major (`y·width + x`); 0 means "no reading".
@@ -144,9 +148,15 @@ pub fn sniff_format(path: &Path) -> Result<FileFormat> {
             Err(e) => return Err(Error::file(path, io_reason(&e))),
         }
     }
-    let head = &head[..n];
-    if n == 0 {
-        return Err(Error::file(path, "empty file"));
+    format_of(&head[..n], path)
+}
+
+/// The format of a file from its first bytes (`bytes` may be the whole file or its start);
+/// errors name `origin` when it is empty or none of the four.
+pub fn format_of(bytes: &[u8], origin: &Path) -> Result<FileFormat> {
+    let head = bytes;
+    if head.is_empty() {
+        return Err(Error::file(origin, "empty file"));
     }
     if head.starts_with(b"\x89PNG") {
         Ok(FileFormat::Png)
@@ -158,7 +168,7 @@ pub fn sniff_format(path: &Path) -> Result<FileFormat> {
         Ok(FileFormat::Jpeg)
     } else {
         Err(Error::file(
-            path,
+            origin,
             "not a PNG, OpenEXR or .npy file (unrecognised contents)",
         ))
     }
@@ -171,15 +181,25 @@ pub fn read_depth(path: &Path) -> Result<DepthMap> {
 
 /// Reads a depth map (16-bit PNG, EXR or `.npy`) into metres; see the module docs.
 pub fn read_depth_with(path: &Path, opts: &DepthReadOptions) -> Result<DepthMap> {
+    sniff_format(path)?;
+    read_depth_bytes(&read_file(path)?, path, opts)
+}
+
+/// [`read_depth_with`] on the bytes of a file in memory; `origin` names them in errors.
+pub fn read_depth_bytes(bytes: &[u8], origin: &Path, opts: &DepthReadOptions) -> Result<DepthMap> {
+    let path = origin;
     if !(opts.units_per_metre.is_finite() && opts.units_per_metre > 0.0) {
-        return Err(Error::Shape(format!(
-            "depth scale must be a positive number of units per metre, got {}",
-            opts.units_per_metre
-        )));
+        return Err(Error::argument(
+            "depth scale",
+            format!(
+                "must be a positive number of units per metre, got {}",
+                opts.units_per_metre
+            ),
+        ));
     }
-    match sniff_format(path)? {
+    match format_of(bytes, path)? {
         FileFormat::Png => {
-            let (w, h, units) = read_depth_png_units(path)?;
+            let (w, h, units) = read_depth_png_units_bytes(bytes, path)?;
             Ok(DepthMap {
                 width: w,
                 height: h,
@@ -190,7 +210,7 @@ pub fn read_depth_with(path: &Path, opts: &DepthReadOptions) -> Result<DepthMap>
             })
         }
         FileFormat::Exr => {
-            let img = read_exr(path)?;
+            let img = read_exr_bytes(bytes, path)?;
             let idx = match &opts.exr_channel {
                 Some(name) => img
                     .channels
@@ -225,7 +245,7 @@ pub fn read_depth_with(path: &Path, opts: &DepthReadOptions) -> Result<DepthMap>
             })
         }
         FileFormat::Npy => {
-            let a = read_npy(path)?;
+            let a = read_npy_bytes(bytes, path)?;
             let (h, w) = match a.shape[..] {
                 [h, w] => (h, w),
                 [h, w, 1] => (h, w),
@@ -239,9 +259,7 @@ pub fn read_depth_with(path: &Path, opts: &DepthReadOptions) -> Result<DepthMap>
                     ))
                 }
             };
-            if h == 0 || w == 0 {
-                return Err(Error::file(path, format!("empty image ({w}×{h})")));
-            }
+            check_image_size(w as u64, h as u64).map_err(|e| Error::file(path, e))?;
             let metres = match a.dtype {
                 NpyDtype::F32 | NpyDtype::F64 => a.data.iter().map(|&v| v as f32).collect(),
                 NpyDtype::U16 => a
@@ -288,7 +306,13 @@ pub fn pick_depth_channel(img: &ExrImage) -> Option<usize> {
 /// Reads a 16-bit grayscale PNG as raw sensor units (`(width, height, values)`), refusing
 /// 8-bit, colour and alpha PNGs.
 pub fn read_depth_png_units(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
-    let img = decode_png(path)?;
+    read_depth_png_units_bytes(&read_file(path)?, path)
+}
+
+/// [`read_depth_png_units`] on the bytes of a file in memory; `origin` names them in errors.
+pub fn read_depth_png_units_bytes(bytes: &[u8], origin: &Path) -> Result<(u32, u32, Vec<u16>)> {
+    let path = origin;
+    let img = decode_image(bytes, path, image::ImageFormat::Png, "PNG")?;
     let (w, h) = (img.width(), img.height());
     if w == 0 || h == 0 {
         return Err(Error::file(path, format!("empty image ({w}×{h})")));
@@ -308,16 +332,6 @@ pub fn read_depth_png_units(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
             ),
         )),
     }
-}
-
-/// Decodes a PNG file, with errors naming it.
-pub(crate) fn decode_png(path: &Path) -> Result<image::DynamicImage> {
-    let reader = image::ImageReader::open(path).map_err(|e| Error::file(path, io_reason(&e)))?;
-    let mut reader = reader;
-    reader.set_format(image::ImageFormat::Png);
-    reader
-        .decode()
-        .map_err(|e| Error::file(path, format!("not a readable PNG file: {e}")))
 }
 
 /// "8-bit RGB" and the like, for messages.
@@ -406,7 +420,7 @@ pub fn write_png_u16(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::io::exr::write_exr;
+    use crate::io::exr::{read_exr, write_exr};
 
     fn one_line_naming(e: &Error, name: &str, what: &str) {
         let s = e.to_string();

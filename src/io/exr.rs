@@ -74,9 +74,9 @@ impl ExrImage {
 }
 
 /// Reads every channel of a flat single-part EXR file. Errors (missing, corrupt, deep data,
-/// several parts, an empty data window, subsampled channels) name the file.
+/// several parts, an empty data window, subsampled channels, a size over [`crate::io::limits`])
+/// name the file.
 pub fn read_exr(path: &Path) -> Result<ExrImage> {
-    use exr::prelude::{read, FlatSamples, ReadChannels, ReadLayers};
     let err = |reason: String| Error::file(path, reason);
     if !path.is_file() {
         return Err(err(if path.exists() {
@@ -85,14 +85,52 @@ pub fn read_exr(path: &Path) -> Result<ExrImage> {
             "no such file".into()
         }));
     }
+    let bytes = std::fs::read(path).map_err(|e| err(crate::io::npy::io_reason(&e)))?;
+    read_exr_bytes(&bytes, path)
+}
+
+/// [`read_exr`] on the bytes of a file in memory; `origin` names them in errors. The header is
+/// read and checked (one flat part, its size and channels within [`crate::io::limits`]) before
+/// any pixel is decoded.
+pub fn read_exr_bytes(bytes: &[u8], origin: &Path) -> Result<ExrImage> {
+    use crate::io::limits::{check_image_size, MAX_EXR_CHANNELS, MAX_EXR_SAMPLES};
+    use exr::prelude::{read, FlatSamples, ReadChannels, ReadLayers};
+    let path = origin;
+    let err = |reason: String| Error::file(path, reason);
+    let unreadable = |e: exr::error::Error| err(format!("not a readable OpenEXR file: {e}"));
+    let meta = exr::meta::MetaData::read_from_buffered(std::io::Cursor::new(bytes), false)
+        .map_err(unreadable)?;
+    if meta.headers.len() != 1 {
+        return Err(err(format!(
+            "has {} parts; dcirnet reads single-part EXR files",
+            meta.headers.len()
+        )));
+    }
+    let header = &meta.headers[0];
+    if header.deep {
+        return Err(err("holds deep data; dcirnet reads flat EXR images".into()));
+    }
+    let (w, h) = (header.layer_size.width(), header.layer_size.height());
+    check_image_size(w as u64, h as u64).map_err(err)?;
+    let channels = header.channels.list.len();
+    if channels > MAX_EXR_CHANNELS {
+        return Err(err(format!(
+            "has {channels} channels; dcirnet reads up to {MAX_EXR_CHANNELS}"
+        )));
+    }
+    if (w * h * channels) as u64 > MAX_EXR_SAMPLES {
+        return Err(err(format!(
+            "{channels} channels of {w}×{h} pixels, over the limit of {MAX_EXR_SAMPLES} values"
+        )));
+    }
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .all_layers()
         .all_attributes()
-        .from_file(path)
-        .map_err(|e| err(format!("not a readable OpenEXR file: {e}")))?;
+        .from_buffered(std::io::Cursor::new(bytes))
+        .map_err(unreadable)?;
     let layers = image.layer_data;
     if layers.len() != 1 {
         return Err(err(format!(
@@ -242,5 +280,31 @@ mod tests {
         std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
         let e = read_exr(&p).unwrap_err().to_string();
         assert!(e.contains("t.exr"), "{e}");
+    }
+
+    #[test]
+    fn a_header_claiming_a_huge_image_is_refused_before_decoding() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("z.exr");
+        write_exr(&p, 4, 4, &[("Z", &[0.5; 16])], &[]).unwrap();
+        let small = std::fs::read(&p).unwrap();
+        // 100000×100000 in both windows: 40 GB of f32 if it were allocated.
+        let huge = crate::testing::craft::exr_claiming(&small, 100_000, 100_000);
+        let e = read_exr_bytes(&huge, Path::new("huge.exr"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("huge.exr: claims a 100000×100000 image; dcirnet reads images up to 32768"),
+            "{e}"
+        );
+        // Within the side limit, over the pixel limit.
+        let wide = crate::testing::craft::exr_claiming(&small, 20_000, 20_000);
+        let e = read_exr_bytes(&wide, Path::new("wide.exr"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("400000000 pixels"), "{e}");
+        // The unchanged bytes still read, from memory as from the file.
+        let img = read_exr_bytes(&small, Path::new("mem.exr")).unwrap();
+        assert_eq!(img.channel("Z").unwrap(), &[0.5; 16]);
     }
 }

@@ -19,9 +19,34 @@
 
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
-use crate::io::depth::{describe_color, sniff_format, FileFormat};
+use crate::io::depth::{describe_color, format_of, sniff_format, FileFormat};
+use crate::io::limits::check_image_size;
 use crate::io::npy::io_reason;
 use std::path::Path;
+
+/// The whole file, with errors worded for users.
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::file(path, io_reason(&e)))
+}
+
+/// Decodes a PNG or JPEG held in memory, checking the size its header claims against
+/// [`crate::io::limits`] before decoding any pixel.
+pub(crate) fn decode_image(
+    bytes: &[u8],
+    origin: &Path,
+    format: image::ImageFormat,
+    format_name: &str,
+) -> Result<image::DynamicImage> {
+    use image::ImageDecoder;
+    let unreadable =
+        |e: image::ImageError| Error::file(origin, format!("not a readable {format_name} file: {e}"));
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes));
+    reader.set_format(format);
+    let decoder = reader.into_decoder().map_err(unreadable)?;
+    let (w, h) = decoder.dimensions();
+    check_image_size(w as u64, h as u64).map_err(|e| Error::file(origin, e))?;
+    image::DynamicImage::from_decoder(decoder).map_err(unreadable)
+}
 
 /// An 8-bit RGB image, interleaved and row-major: pixel `(x, y)` is
 /// `data[3·(y·width + x) ..][..3]`.
@@ -67,9 +92,17 @@ impl RgbImage {
 }
 
 /// Reads an 8-bit PNG or JPEG as RGB (see the module docs for the conversions). Errors name
-/// the file: missing, not PNG/JPEG, corrupt, 16-bit or float, empty.
+/// the file: missing, not PNG/JPEG, corrupt, 16-bit or float, empty, or larger than
+/// [`crate::io::limits`] allows.
 pub fn read_rgb(path: &Path) -> Result<RgbImage> {
-    let (format, format_name) = match sniff_format(path)? {
+    sniff_format(path)?;
+    read_rgb_bytes(&read_file(path)?, path)
+}
+
+/// [`read_rgb`] on the bytes of a file in memory; `origin` names them in errors.
+pub fn read_rgb_bytes(bytes: &[u8], origin: &Path) -> Result<RgbImage> {
+    let path = origin;
+    let (format, format_name) = match format_of(bytes, path)? {
         FileFormat::Png => (image::ImageFormat::Png, "PNG"),
         FileFormat::Jpeg => (image::ImageFormat::Jpeg, "JPEG"),
         FileFormat::Exr | FileFormat::Npy => {
@@ -79,12 +112,7 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
             ))
         }
     };
-    let mut reader =
-        image::ImageReader::open(path).map_err(|e| Error::file(path, io_reason(&e)))?;
-    reader.set_format(format);
-    let img = reader
-        .decode()
-        .map_err(|e| Error::file(path, format!("not a readable {format_name} file: {e}")))?;
+    let img = decode_image(bytes, path, format, format_name)?;
     let (w, h) = (img.width(), img.height());
     if w == 0 || h == 0 {
         return Err(Error::file(path, format!("empty image ({w}×{h})")));
@@ -124,7 +152,13 @@ pub fn read_rgb(path: &Path) -> Result<RgbImage> {
 /// Colour, palette and alpha PNGs are refused: a mask's values are labels, and a conversion to
 /// gray would change them.
 pub fn read_gray_png(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
-    let img = crate::io::depth::decode_png(path)?;
+    read_gray_png_bytes(&read_file(path)?, path)
+}
+
+/// [`read_gray_png`] on the bytes of a file in memory; `origin` names them in errors.
+pub fn read_gray_png_bytes(bytes: &[u8], origin: &Path) -> Result<(u32, u32, Vec<u16>)> {
+    let path = origin;
+    let img = decode_image(bytes, path, image::ImageFormat::Png, "PNG")?;
     let (w, h) = (img.width(), img.height());
     if w == 0 || h == 0 {
         return Err(Error::file(path, format!("empty image ({w}×{h})")));
@@ -225,6 +259,20 @@ mod tests {
                 "{c:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_png_claiming_a_huge_image_is_refused_before_decoding() {
+        let mut png = Vec::new();
+        image::GrayImage::from_raw(2, 2, vec![1, 2, 3, 4])
+            .unwrap()
+            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+            .unwrap();
+        let png = crate::testing::craft::png_claiming(&png, 40_000, 2);
+        let e = read_gray_png_bytes(&png, Path::new("wide.png")).unwrap_err().to_string();
+        assert!(e.starts_with("wide.png: claims a 40000×2 image"), "{e}");
+        let e = read_rgb_bytes(&png, Path::new("wide.png")).unwrap_err().to_string();
+        assert!(e.contains("claims a 40000×2 image"), "{e}");
     }
 
     #[test]

@@ -21,7 +21,8 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::io::npy::{io_reason, read_npy};
+use crate::io::limits::{check_image_size, read_bounded, MAX_TEXT_BYTES};
+use crate::io::npy::read_npy_bytes;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -76,7 +77,8 @@ impl Intrinsics {
                 self.width, self.height
             ));
         }
-        Ok(())
+        check_image_size(self.width as u64, self.height as u64)
+            .map_err(|e| format!("resolution: {e}"))
     }
 
     /// These intrinsics used at `width×height` (TransCG's plain scaling; see the module docs).
@@ -120,7 +122,13 @@ impl Intrinsics {
     /// `camera_intrinsics/1-camIntrinsics-D435.npy`; `width×height` is the resolution K is for
     /// (TransCG: [`TRANSCG_RESOLUTION`]).
     pub fn read_npy(path: &Path, width: u32, height: u32) -> Result<Self> {
-        let a = read_npy(path)?;
+        Self::from_npy_bytes(&read_bounded(path, MAX_TEXT_BYTES)?, path, width, height)
+    }
+
+    /// [`Intrinsics::read_npy`] on the bytes of a file in memory; `origin` names them in errors.
+    pub fn from_npy_bytes(bytes: &[u8], origin: &Path, width: u32, height: u32) -> Result<Self> {
+        let path = origin;
+        let a = read_npy_bytes(bytes, path)?;
         if a.shape != [3, 3] {
             return Err(Error::file(
                 path,
@@ -132,21 +140,32 @@ impl Intrinsics {
 
     /// Reads the JSON form (see the module docs).
     pub fn read_json(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::file(path, io_reason(&e)))?;
-        let i: Intrinsics = serde_json::from_str(&text)
+        Self::from_json_bytes(&read_bounded(path, MAX_TEXT_BYTES)?, path)
+    }
+
+    /// [`Intrinsics::read_json`] on the bytes of a file in memory; `origin` names them in
+    /// errors.
+    pub fn from_json_bytes(bytes: &[u8], origin: &Path) -> Result<Self> {
+        let path = origin;
+        let i: Intrinsics = serde_json::from_slice(bytes)
             .map_err(|e| Error::file(path, format!("not valid intrinsics JSON: {e}")))?;
         i.validate().map_err(|e| Error::file(path, e))?;
         Ok(i)
     }
 
     /// Reads either form, telling them apart by content: a `.npy` 3×3 K (at `npy_resolution`,
-    /// since the matrix does not carry one) or a JSON object.
+    /// since the matrix does not carry one) or a JSON object. Files over
+    /// [`MAX_TEXT_BYTES`] are refused unread.
     pub fn read(path: &Path, npy_resolution: (u32, u32)) -> Result<Self> {
-        let head = std::fs::read(path).map_err(|e| Error::file(path, io_reason(&e)))?;
-        if head.starts_with(b"\x93NUMPY") {
-            Intrinsics::read_npy(path, npy_resolution.0, npy_resolution.1)
+        Self::from_bytes(&read_bounded(path, MAX_TEXT_BYTES)?, path, npy_resolution)
+    }
+
+    /// [`Intrinsics::read`] on the bytes of a file in memory; `origin` names them in errors.
+    pub fn from_bytes(bytes: &[u8], origin: &Path, npy_resolution: (u32, u32)) -> Result<Self> {
+        if bytes.starts_with(b"\x93NUMPY") {
+            Self::from_npy_bytes(bytes, origin, npy_resolution.0, npy_resolution.1)
         } else {
-            Intrinsics::read_json(path)
+            Self::from_json_bytes(bytes, origin)
         }
     }
 

@@ -18,6 +18,7 @@
 
 use crate::error::{Error, Result};
 use crate::io::atomic::write_atomic;
+use crate::io::limits::MAX_NPY_ELEMENTS;
 use std::path::Path;
 
 /// The element types dcirnet reads.
@@ -43,15 +44,45 @@ pub struct NpyArray {
 }
 
 /// Reads a `.npy` file. Errors name the file and say what is wrong (not a .npy file, an element
-/// type other than f32/f64/u16, truncated data).
+/// type other than f32/f64/u16, truncated data, more than [`MAX_NPY_ELEMENTS`] elements).
 pub fn read_npy(path: &Path) -> Result<NpyArray> {
+    let bytes = std::fs::read(path).map_err(|e| Error::file(path, io_reason(&e)))?;
+    read_npy_bytes(&bytes, path)
+}
+
+/// The longest `.npy` header accepted (NumPy writes under 200 bytes for a few dimensions).
+const MAX_NPY_HEADER: usize = 1 << 16;
+
+/// [`read_npy`] on the bytes of a file in memory; `origin` names them in errors. The header's
+/// length and the shape it claims are checked against the bytes present before anything is
+/// decoded.
+pub fn read_npy_bytes(bytes: &[u8], origin: &Path) -> Result<NpyArray> {
     use npyz::{TypeChar, TypeStr};
+    let path = origin;
     let err = |reason: String| Error::file(path, reason);
-    let bytes = std::fs::read(path).map_err(|e| err(io_reason(&e)))?;
     if !bytes.starts_with(b"\x93NUMPY") {
         return Err(err("not a .npy file (no \\x93NUMPY magic)".into()));
     }
-    let npy = npyz::NpyFile::new(&bytes[..])
+    // Version 1 has a u16 header length at byte 8, versions 2 and 3 a u32.
+    let (len_at, len_size) = match bytes.get(6) {
+        Some(1) => (8, 2),
+        Some(2 | 3) => (8, 4),
+        Some(v) => return Err(err(format!("unknown .npy format version {v}"))),
+        None => return Err(err("truncated .npy header".into())),
+    };
+    let header_len = match bytes.get(len_at..len_at + len_size) {
+        Some(b) if len_size == 2 => u16::from_le_bytes([b[0], b[1]]) as usize,
+        Some(b) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+        None => return Err(err("truncated .npy header".into())),
+    };
+    if header_len > MAX_NPY_HEADER || len_at + len_size + header_len > bytes.len() {
+        return Err(err(format!(
+            "the .npy header claims {header_len} bytes but the file has {}",
+            bytes.len()
+        )));
+    }
+    let data_bytes = bytes.len() - (len_at + len_size + header_len);
+    let npy = npyz::NpyFile::new(bytes)
         .map_err(|e| err(format!("not a readable .npy file: {e}")))?;
     let dtype = npy.dtype();
     let ts: TypeStr = match &dtype {
@@ -73,6 +104,29 @@ pub fn read_npy(path: &Path) -> Result<NpyArray> {
             )))
         }
     };
+    let elements = npy
+        .shape()
+        .iter()
+        .try_fold(1u64, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= MAX_NPY_ELEMENTS)
+        .ok_or_else(|| {
+            err(format!(
+                "array of shape {:?}, over the limit of {MAX_NPY_ELEMENTS} elements",
+                npy.shape()
+            ))
+        })?;
+    let item = match kind {
+        NpyDtype::F32 => 4,
+        NpyDtype::F64 => 8,
+        NpyDtype::U16 => 2,
+    };
+    if elements * item > data_bytes as u64 {
+        return Err(err(format!(
+            "truncated or corrupt data: shape {:?} needs {} bytes, the file holds {data_bytes}",
+            npy.shape(),
+            elements * item
+        )));
+    }
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let fortran = npy.order() == npyz::Order::Fortran;
     let truncated = |e: std::io::Error| err(format!("truncated or corrupt data: {e}"));
@@ -164,18 +218,7 @@ pub(crate) fn io_reason(e: &std::io::Error) -> String {
 mod tests {
     use super::*;
 
-    /// A .npy file with the given header dict and payload, written by hand.
-    pub(crate) fn raw_npy(dict: &str, payload: &[u8]) -> Vec<u8> {
-        let mut header = dict.to_string();
-        let unpadded = 10 + header.len() + 1;
-        header.push_str(&" ".repeat((64 - unpadded % 64) % 64));
-        header.push('\n');
-        let mut out = b"\x93NUMPY\x01\x00".to_vec();
-        out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-        out.extend_from_slice(header.as_bytes());
-        out.extend_from_slice(payload);
-        out
-    }
+    use crate::testing::craft::npy_bytes as raw_npy;
 
     #[test]
     fn dtypes_orders_and_endianness() {
@@ -251,6 +294,34 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.ends_with("none.npy: no such file"), "{e}");
+    }
+
+    #[test]
+    fn claimed_shapes_and_header_lengths_are_bounded() {
+        let origin = Path::new("mem.npy");
+        let huge = raw_npy(
+            "{'descr': '<f8', 'fortran_order': False, 'shape': (100000, 100000), }",
+            &[0; 16],
+        );
+        let e = read_npy_bytes(&huge, origin).unwrap_err().to_string();
+        assert!(e.contains("over the limit of 33554432 elements"), "{e}");
+        let overflow = raw_npy(
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296, 16), }",
+            &[],
+        );
+        assert!(read_npy_bytes(&overflow, origin).is_err());
+        let short = raw_npy(
+            "{'descr': '<u2', 'fortran_order': False, 'shape': (1000, 1000), }",
+            &[0; 64],
+        );
+        let e = read_npy_bytes(&short, origin).unwrap_err().to_string();
+        assert!(e.contains("needs 2000000 bytes, the file holds 64"), "{e}");
+        // A version-2 header claiming 4 GiB.
+        let mut v2 = b"\x93NUMPY\x02\x00".to_vec();
+        v2.extend_from_slice(&u32::MAX.to_le_bytes());
+        v2.extend_from_slice(b"{'descr'");
+        let e = read_npy_bytes(&v2, origin).unwrap_err().to_string();
+        assert!(e.contains("header claims 4294967295 bytes"), "{e}");
     }
 
     #[test]

@@ -7,6 +7,7 @@ use super::decoder::{decoder, CatMode};
 use super::refinement::refinement;
 use super::{fusion::fusion, schema, WeightStore};
 use crate::error::{Error, Result};
+use crate::warning::Warning;
 use crate::graph::{Graph, Layout, TensorId};
 use std::path::Path;
 use std::sync::Arc;
@@ -24,6 +25,7 @@ use std::sync::Arc;
 pub struct DcirNet {
     store: Arc<WeightStore>,
     cfg: DcirConfig,
+    warnings: Vec<Warning>,
 }
 
 /// The tensors of one forward pass at the network size (all channels-last).
@@ -60,14 +62,27 @@ impl DcirNet {
         Self::with_config(store, cfg)
     }
 
-    /// A network from weights and an explicit configuration.
+    /// A network from weights and an explicit configuration. Every expected tensor must be
+    /// stored as a float type: an integer tensor where a weight belongs is refused (it is a
+    /// wrong export, and a cast would silently lose every fraction), f64 tensors are rounded to
+    /// f32 with a [`Warning::ConvertedWeights`], and NaN or infinite values give a
+    /// [`Warning::NonFiniteWeights`] ([`DcirNet::warnings`]).
     pub fn with_config(store: WeightStore, cfg: DcirConfig) -> Result<Self> {
         cfg.validate()?;
-        store.check(&schema::model(&cfg), &schema::is_ignored_buffer)?;
+        let expected = schema::model(&cfg);
+        store.check(&expected, &schema::is_ignored_buffer)?;
+        let warnings = scan_weights(&store, expected.keys())?;
         Ok(DcirNet {
             store: Arc::new(store),
             cfg,
+            warnings,
         })
+    }
+
+    /// What loading the weights found worth telling (converted types, non-finite values);
+    /// empty for a sound weights file.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
     }
 
     /// The configuration.
@@ -117,4 +132,52 @@ impl DcirNet {
             f_dec: dec.f_dec,
         })
     }
+}
+
+/// Refuses integer tensors among `names` and collects the warnings of [`DcirNet::with_config`].
+fn scan_weights<'a>(
+    store: &WeightStore,
+    names: impl Iterator<Item = &'a String>,
+) -> Result<Vec<Warning>> {
+    let (mut converted, mut first_converted) = (0usize, None);
+    let (mut bad_tensors, mut bad_values, mut first_bad) = (0usize, 0u64, None);
+    for name in names {
+        let Some(scan) = store.scan(name) else {
+            continue;
+        };
+        if !scan.is_float {
+            return Err(Error::Tensor {
+                name: format!("{name} (in {})", store.origin().display()),
+                reason: format!(
+                    "is stored as {:?}; a weight must be a float tensor (F32, F16, BF16 or F64)",
+                    scan.dtype
+                ),
+            });
+        }
+        if scan.dtype == safetensors::Dtype::F64 {
+            converted += 1;
+            first_converted.get_or_insert_with(|| name.clone());
+        }
+        if scan.non_finite > 0 {
+            bad_tensors += 1;
+            bad_values += scan.non_finite;
+            first_bad.get_or_insert_with(|| name.clone());
+        }
+    }
+    let mut warnings = Vec::new();
+    if let Some(first) = first_converted {
+        warnings.push(Warning::ConvertedWeights {
+            tensors: converted,
+            from: "F64".into(),
+            first,
+        });
+    }
+    if let Some(first) = first_bad {
+        warnings.push(Warning::NonFiniteWeights {
+            tensors: bad_tensors,
+            values: bad_values,
+            first,
+        });
+    }
+    Ok(warnings)
 }

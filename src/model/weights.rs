@@ -1,7 +1,13 @@
 //! Named weights from a safetensors file, in PyTorch's state-dict names and layouts.
 //!
-//! Float tensors may be stored as f32, f16 or bf16; all are returned as f32. Every lookup checks
-//! the shape, and [`WeightStore::check`] lists everything missing, unexpected or mis-shaped at once.
+//! Float tensors may be stored as f32, f16 or bf16 (converted exactly) or f64 (rounded); all are
+//! returned as f32. Every lookup checks the shape, and [`WeightStore::check`] lists everything
+//! missing, unexpected or mis-shaped at once. [`WeightStore::scan`] tells what a tensor's values
+//! are like without decoding it (the network refuses integer tensors and warns about
+//! non-finite values).
+//!
+//! A file's header is bounded before it is parsed: at most [`MAX_HEADER_BYTES`] of JSON and
+//! [`MAX_TENSORS`] tensors (the paper's configuration has under 1000).
 
 use super::config::{DcirConfig, CONFIG_KEY, FORMAT};
 use crate::error::{Error, Result};
@@ -10,6 +16,23 @@ use std::collections::BTreeMap;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
+
+/// The largest safetensors header (its JSON) accepted: about 50× the paper configuration's.
+pub const MAX_HEADER_BYTES: u64 = 4 << 20;
+/// The most tensors a weights file may hold.
+pub const MAX_TENSORS: usize = 16384;
+
+/// What [`WeightStore::scan`] found in one tensor.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TensorScan {
+    /// The stored type.
+    pub dtype: Dtype,
+    /// Whether the type is a float type that [`WeightStore::get`] converts to f32.
+    pub is_float: bool,
+    /// Values that are NaN or ±inf once converted to f32 (f64 values beyond f32's range
+    /// included).
+    pub non_finite: u64,
+}
 
 /// A weight prepared for the GPU (folded, re-laid out), kept so that graphs built later for other
 /// input sizes reuse it instead of preparing it again.
@@ -41,8 +64,26 @@ impl WeightStore {
             path: origin.into(),
             reason,
         };
+        if bytes.len() < 8 {
+            return Err(file_err(format!(
+                "not a safetensors file: {} bytes, shorter than the 8-byte header size",
+                bytes.len()
+            )));
+        }
+        let header = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"));
+        if header > MAX_HEADER_BYTES {
+            return Err(file_err(format!(
+                "safetensors header of {header} bytes, over the limit of {MAX_HEADER_BYTES}"
+            )));
+        }
         let (_, meta) = SafeTensors::read_metadata(&bytes)
             .map_err(|e| file_err(format!("not a safetensors file: {e}")))?;
+        let count = meta.tensors().len();
+        if count > MAX_TENSORS {
+            return Err(file_err(format!(
+                "{count} tensors, over the limit of {MAX_TENSORS}"
+            )));
+        }
         let metadata: BTreeMap<String, String> = meta
             .metadata()
             .as_ref()
@@ -123,7 +164,8 @@ impl WeightStore {
         &self.origin
     }
 
-    /// The configuration stored in the metadata (`dcirnet.config`), checking `format`.
+    /// The configuration stored in the metadata (`dcirnet.config`), checking `format` and every
+    /// value's range ([`DcirConfig::validate`]; the error names the file).
     pub fn config(&self) -> Result<DcirConfig> {
         let err = |reason: String| Error::File {
             path: self.origin.clone(),
@@ -142,7 +184,14 @@ impl WeightStore {
             .metadata
             .get(CONFIG_KEY)
             .ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata")))?;
-        DcirConfig::from_json(json).map_err(|e| err(e.to_string()))
+        DcirConfig::from_json(json).map_err(|e| match e {
+            Error::Config { reason, source, .. } => Error::Config {
+                origin: Some(self.origin.clone()),
+                reason,
+                source,
+            },
+            other => other,
+        })
     }
 
     /// A metadata value of the file.
@@ -160,7 +209,8 @@ impl WeightStore {
         self.shapes.get(name).map(|(s, _, _)| s.as_slice())
     }
 
-    /// The tensor `name` as f32, checking that it has `shape`.
+    /// The tensor `name` as f32, checking that it has `shape`. Integer `I64` tensors (index
+    /// buffers, test data) are converted by value; [`crate::DcirNet`] refuses them as weights.
     pub fn get(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         let err = |reason: String| Error::Tensor {
             name: format!("{name} (in {})", self.origin.display()),
@@ -187,6 +237,42 @@ impl WeightStore {
             .to_vec();
         let data = self.get(name, &shape)?;
         Ok((shape, data))
+    }
+
+    /// The stored type of `name` and how many of its values are not finite as f32, read from
+    /// the raw bytes (no decoding); `None` when there is no such tensor.
+    pub fn scan(&self, name: &str) -> Option<TensorScan> {
+        let (_, dtype, range) = self.shapes.get(name)?;
+        let raw = &self.bytes[range.clone()];
+        // Non-finite means all exponent bits set, for each float layout.
+        let count = |size: usize, exponent: u64| -> u64 {
+            raw.chunks_exact(size)
+                .filter(|b| {
+                    let mut v = [0u8; 8];
+                    v[..size].copy_from_slice(b);
+                    u64::from_le_bytes(v) & exponent == exponent
+                })
+                .count() as u64
+        };
+        let (is_float, non_finite) = match *dtype {
+            Dtype::F32 => (true, count(4, 0x7f80_0000)),
+            Dtype::F16 => (true, count(2, 0x7c00)),
+            Dtype::BF16 => (true, count(2, 0x7f80)),
+            Dtype::F64 => (
+                true,
+                raw.chunks_exact(8)
+                    .filter(|b| {
+                        !(f64::from_le_bytes((*b).try_into().expect("8 bytes")) as f32).is_finite()
+                    })
+                    .count() as u64,
+            ),
+            _ => (false, 0),
+        };
+        Some(TensorScan {
+            dtype: *dtype,
+            is_float,
+            non_finite,
+        })
     }
 
     fn decode(&self, name: &str) -> Result<Vec<f32>> {

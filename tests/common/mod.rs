@@ -85,3 +85,4 @@ pub mod golden {
         (dcirnet::io::layout::chw_to_hwc(&data, shape[1]), shape[1])
     }
 }
+pub mod cli;

@@ -13,6 +13,9 @@
 //!   reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against the GEMM
 //!   ceiling, per-stage GPU times, pipelines, the memory plan, cold start with an empty and a
 //!   populated Mesa shader cache.
+//! - `fuzz LOADER|all [--seconds N] [--seed S]`: the mutation fuzzer of the loaders
+//!   (`dcirnet::testing`, the same one `tests/fuzz_loaders.rs` runs for a fixed number of cases)
+//!   for N seconds per loader (default 60), with the counts and the memory peaks.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -25,6 +28,7 @@ mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_model;
+mod fuzz;
 mod parity;
 mod synth;
 
@@ -32,11 +36,17 @@ use dcirnet::model::WeightStore;
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
 
+/// Counts allocations for `fuzz` (the memory bound of each case); a plain pass-through with
+/// relaxed counters for every other task.
+#[global_allocator]
+static ALLOC: dcirnet::testing::CountingAlloc = dcirnet::testing::CountingAlloc::new();
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("parity") => parity::run(&args[1..]),
         Some("synth") => synth::run(&args[1..]),
+        Some("fuzz") => fuzz::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -50,7 +60,8 @@ fn main() {
         },
         _ => Err(
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] \
-             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR"
+             | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
+             | cargo xtask fuzz LOADER|all [--seconds N]"
                 .to_string(),
         ),
     };

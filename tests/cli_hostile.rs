@@ -1,0 +1,224 @@
+//! The `dcirnet` binary on hostile and degenerate input: files whose headers or configuration
+//! claim huge sizes (refused in one line naming the value and its limit, never an abort),
+//! weights that cannot be what they claim (integer tensors refused, non-finite values warned
+//! about), degenerate frames and datasets (warnings, or an error for an empty dataset), honest
+//! comparisons, and environment and argument errors with their own messages.
+
+mod common;
+
+use common::cli::*;
+use dcirnet::io::depth::{write_depth_exr, write_png_u16, DepthMap};
+use dcirnet::testing::craft::{exr_claiming, png_claiming};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The tiny weights with their configuration JSON edited by `edit`, written to `dir/name`.
+fn weights_with_config(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let (tensors, mut meta) = tiny_tensors();
+    let mut cfg: serde_json::Value = serde_json::from_str(&meta["dcirnet.config"]).unwrap();
+    edit(&mut cfg);
+    meta.insert("dcirnet.config".into(), cfg.to_string());
+    let p = dir.join(name);
+    write_weights(&p, &tensors, meta);
+    p
+}
+
+#[test]
+fn configuration_values_beyond_their_limits_are_refused_naming_value_and_range() {
+    let (_dir, rgb, depth) = frame_dir();
+    let wdir = tempfile::tempdir().unwrap();
+    let cases: [(&str, serde_json::Value, &str); 4] = [
+        ("cspn_steps", serde_json::json!(100000), "cspn_steps = 100000 is outside the allowed 1..=128"),
+        ("cspn_steps", serde_json::json!(10000), "cspn_steps = 10000 is outside"),
+        ("depths", serde_json::json!([2, 1_000_000_000u64, 2, 2]), "depths[1] = 1000000000 is outside the allowed 1..=32"),
+        ("embed_dim", serde_json::json!(1u64 << 40), "embed_dim = 1099511627776 is outside the allowed 1..=512"),
+    ];
+    for (key, value, want) in cases {
+        let p = weights_with_config(wdir.path(), "bad.safetensors", |c| c[key] = value);
+        let o = complete_with_weights(&rgb, &depth, &p);
+        assert_one_line_error(&o, &["bad.safetensors: configuration: ", want]);
+        assert!(stderr(&o).len() < 300, "{}", stderr(&o));
+    }
+}
+
+/// `complete` on `rgb` and `depth` with `weights`, output next to the inputs.
+fn complete_with_weights(rgb: &Path, depth: &Path, weights: &Path) -> std::process::Output {
+    let out = rgb.parent().unwrap().join("out.exr");
+    let mut args = complete_args(rgb, depth, &out);
+    args.truncate(args.len() - 2);
+    args.extend(["--weights".as_ref(), weights.as_os_str()]);
+    dcirnet(&args)
+}
+
+#[test]
+fn an_integer_tensor_where_a_weight_belongs_is_refused() {
+    let (_dir, rgb, depth) = frame_dir();
+    let wdir = tempfile::tempdir().unwrap();
+    let (tensors, meta) = tiny_tensors();
+    let name = "refine.neck_reduce.conv.weight";
+    assert!(tensors.contains_key(name), "{:?}", tensors.keys().filter(|k| k.starts_with("refine.neck")).collect::<Vec<_>>());
+    let ints: Vec<u8> = tensors[name]
+        .1
+        .iter()
+        .flat_map(|&v| (v.round() as i64).to_le_bytes())
+        .collect();
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(n, (shape, data))| {
+            let (dtype, bytes): (_, &[u8]) = if n == name {
+                (safetensors::Dtype::I64, &ints)
+            } else {
+                (safetensors::Dtype::F32, bytemuck::cast_slice(data))
+            };
+            let v = safetensors::tensor::TensorView::new(dtype, shape.clone(), bytes).unwrap();
+            (n.clone(), v)
+        })
+        .collect();
+    let p = wdir.path().join("ints.safetensors");
+    std::fs::write(&p, safetensors::serialize(views, Some(meta)).unwrap()).unwrap();
+    assert_one_line_error(
+        &complete_with_weights(&rgb, &depth, &p),
+        &[name, "ints.safetensors", "is stored as I64; a weight must be a float tensor"],
+    );
+}
+
+#[test]
+fn non_finite_weights_and_a_depth_without_valid_pixels_are_warned_about() {
+    let (dir, rgb, depth) = frame_dir();
+    let wdir = tempfile::tempdir().unwrap();
+    let (mut tensors, meta) = tiny_tensors();
+    let nan_one = tensors.keys().find(|k| k.starts_with("refine.")).unwrap().clone();
+    for v in tensors.get_mut(&nan_one).unwrap().1.iter_mut() {
+        *v = f32::NAN;
+    }
+    let p = wdir.path().join("nan.safetensors");
+    write_weights(&p, &tensors, meta);
+    let o = complete_with_weights(&rgb, &depth, &p);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.lines().any(|l| l.starts_with("dcirnet: warning: ")
+            && l.contains("nan.safetensors")
+            && l.contains("weight values in 1 tensors are NaN or inf")
+            && l.contains(&nan_one)),
+        "{err}"
+    );
+
+    // A raw depth of zeros only: completed, with a warning.
+    let zeros = dir.path().join("zeros.png");
+    write_png_u16(&zeros, 8, 6, &[0; 48], &[]).unwrap();
+    let out = dir.path().join("zeros.exr");
+    let o = dcirnet(&complete_args(&rgb, &zeros, &out));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("dcirnet: warning: the raw depth has no valid pixel (0 of 48"),
+        "{err}"
+    );
+    // The sound inputs give no warning.
+    let o = dcirnet(&complete_args(&rgb, &depth, &dir.path().join("ok.exr")));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("warning"), "{}", stderr(&o));
+}
+
+#[test]
+fn headers_claiming_huge_images_are_refused_in_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = dir.path().join("small.exr");
+    write_depth_exr(&small, &DepthMap::new(4, 4, vec![0.5; 16]).unwrap(), &[]).unwrap();
+    let huge = dir.path().join("huge.exr");
+    std::fs::write(&huge, exr_claiming(&std::fs::read(&small).unwrap(), 100_000, 100_000)).unwrap();
+    assert!(std::fs::metadata(&huge).unwrap().len() < 400);
+    let o = dcirnet(&["compare".as_ref(), huge.as_os_str(), small.as_os_str()]);
+    assert_one_line_error(&o, &["huge.exr: claims a 100000×100000 image; dcirnet reads images up to"]);
+
+    let (fdir, rgb, depth) = frame_dir();
+    let wide = fdir.path().join("wide.png");
+    std::fs::write(&wide, png_claiming(&std::fs::read(&rgb).unwrap(), 40_000, 6)).unwrap();
+    let o = dcirnet(&complete_args(&wide, &depth, &fdir.path().join("out.exr")));
+    assert_one_line_error(&o, &["wide.png: claims a 40000×6 image"]);
+}
+
+#[test]
+fn eval_over_an_empty_split_is_an_error_naming_root_and_split() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dcirnet::eval::fixtures::write_transcg_tree(dir.path()).unwrap();
+    let meta = root.join("metadata.json");
+    let text = std::fs::read_to_string(&meta)
+        .unwrap()
+        .replace("\"test\": [1]", "\"test\": []")
+        .replace("\"test_samples\": 2", "\"test_samples\": 0");
+    std::fs::write(&meta, text).unwrap();
+    let o = dcirnet(&[
+        "eval".as_ref(),
+        "--dataset".as_ref(),
+        "transcg".as_ref(),
+        root.as_os_str(),
+        "--method".as_ref(),
+        "raw".as_ref(),
+    ]);
+    assert_one_line_error(
+        &o,
+        &[&root.display().to_string(), "the TransCG test split", "has no samples"],
+    );
+    assert_eq!(stdout(&o), "");
+}
+
+#[test]
+fn compare_calls_nothing_identical_unless_it_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, v: f32| {
+        let p = dir.path().join(name);
+        write_exr_values(&p, v);
+        p
+    };
+    let zeros = write("zeros.exr", 0.0);
+    let ones = write("ones.exr", 1.0);
+    let nans = dir.path().join("nans.npy");
+    dcirnet::io::npy::write_npy_f32(&nans, &[2, 3], &[f32::NAN; 6], &[]).unwrap();
+    for (a, b, want) in [
+        (&zeros, &ones, "PSNR: "),
+        (&nans, &zeros, "PSNR: undefined (no pixel is comparable)"),
+        (&zeros, &nans, "PSNR: undefined (no pixel is comparable)"),
+    ] {
+        let o = dcirnet(&["compare".as_ref(), a.as_os_str(), b.as_os_str()]);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let out = stdout(&o);
+        assert!(out.contains(want), "{out}");
+        assert!(!out.contains("(identical)"), "{out}");
+    }
+    let o = dcirnet(&["compare".as_ref(), zeros.as_os_str(), zeros.as_os_str()]);
+    assert!(stdout(&o).contains("PSNR: inf dB (identical)"), "{}", stdout(&o));
+}
+
+/// A 3×2 EXR of `v` everywhere.
+fn write_exr_values(p: &Path, v: f32) {
+    write_depth_exr(p, &DepthMap::new(3, 2, vec![v; 6]).unwrap(), &[]).unwrap();
+}
+
+#[test]
+fn environment_and_argument_errors_say_what_they_are() {
+    let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
+        .arg("info")
+        .env("WGPU_BACKEND", "cuda")
+        .output()
+        .unwrap();
+    assert_one_line_error(
+        &o,
+        &["environment variable WGPU_BACKEND='cuda': unknown backend 'cuda'; known: vulkan"],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.exr");
+    write_exr_values(&a, 1.0);
+    let o = dcirnet(&["compare".as_ref(), a.as_os_str(), a.as_os_str(), "--depth-scale=0".as_ref()]);
+    assert_one_line_error(&o, &["invalid argument depth scale: must be a positive number"]);
+    let o = dcirnet(&[
+        "eval".as_ref(),
+        "--dataset".as_ref(),
+        "transcg".as_ref(),
+        dir.path().as_os_str(),
+        "--limit".as_ref(),
+        "0".as_ref(),
+    ]);
+    assert_one_line_error(&o, &["invalid argument --limit: must be at least 1"]);
+}
