@@ -163,7 +163,10 @@ fn heatmap_never_overwrites_an_input() {
 fn bad_arguments_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = two_maps(dir.path(), 0.0);
-    assert_one_line_error(&compare(&a, &b, &["--tol=-1"]), &["invalid argument --tol: must be"]);
+    assert_one_line_error(
+        &compare(&a, &b, &["--tol=-1"]),
+        &["invalid argument --tol: must be"],
+    );
     // clap's own usage errors also exit 2 (several lines of usage, so only the code is checked).
     let o = compare(&a, &b, &["--tol", "abc"]);
     assert_eq!(o.status.code(), Some(2));
@@ -783,6 +786,6 @@ fn bench_prints_its_rows() {
             "--runs".as_ref(),
             "0".as_ref(),
         ]),
-        &["--runs must be at least 1"],
+        &["invalid argument --runs: must be at least 1"],
     );
 }

@@ -13,7 +13,11 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The tiny weights with their configuration JSON edited by `edit`, written to `dir/name`.
-fn weights_with_config(dir: &Path, name: &str, edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+fn weights_with_config(
+    dir: &Path,
+    name: &str,
+    edit: impl FnOnce(&mut serde_json::Value),
+) -> PathBuf {
     let (tensors, mut meta) = tiny_tensors();
     let mut cfg: serde_json::Value = serde_json::from_str(&meta["dcirnet.config"]).unwrap();
     edit(&mut cfg);
@@ -28,10 +32,26 @@ fn configuration_values_beyond_their_limits_are_refused_naming_value_and_range()
     let (_dir, rgb, depth) = frame_dir();
     let wdir = tempfile::tempdir().unwrap();
     let cases: [(&str, serde_json::Value, &str); 4] = [
-        ("cspn_steps", serde_json::json!(100000), "cspn_steps = 100000 is outside the allowed 1..=128"),
-        ("cspn_steps", serde_json::json!(10000), "cspn_steps = 10000 is outside"),
-        ("depths", serde_json::json!([2, 1_000_000_000u64, 2, 2]), "depths[1] = 1000000000 is outside the allowed 1..=32"),
-        ("embed_dim", serde_json::json!(1u64 << 40), "embed_dim = 1099511627776 is outside the allowed 1..=512"),
+        (
+            "cspn_steps",
+            serde_json::json!(100000),
+            "cspn_steps = 100000 is outside the allowed 1..=128",
+        ),
+        (
+            "cspn_steps",
+            serde_json::json!(10000),
+            "cspn_steps = 10000 is outside",
+        ),
+        (
+            "depths",
+            serde_json::json!([2, 1_000_000_000u64, 2, 2]),
+            "depths[1] = 1000000000 is outside the allowed 1..=32",
+        ),
+        (
+            "embed_dim",
+            serde_json::json!(1u64 << 40),
+            "embed_dim = 1099511627776 is outside the allowed 1..=512",
+        ),
     ];
     for (key, value, want) in cases {
         let p = weights_with_config(wdir.path(), "bad.safetensors", |c| c[key] = value);
@@ -56,7 +76,14 @@ fn an_integer_tensor_where_a_weight_belongs_is_refused() {
     let wdir = tempfile::tempdir().unwrap();
     let (tensors, meta) = tiny_tensors();
     let name = "refine.neck_reduce.conv.weight";
-    assert!(tensors.contains_key(name), "{:?}", tensors.keys().filter(|k| k.starts_with("refine.neck")).collect::<Vec<_>>());
+    assert!(
+        tensors.contains_key(name),
+        "{:?}",
+        tensors
+            .keys()
+            .filter(|k| k.starts_with("refine.neck"))
+            .collect::<Vec<_>>()
+    );
     let ints: Vec<u8> = tensors[name]
         .1
         .iter()
@@ -78,7 +105,11 @@ fn an_integer_tensor_where_a_weight_belongs_is_refused() {
     std::fs::write(&p, safetensors::serialize(views, Some(meta)).unwrap()).unwrap();
     assert_one_line_error(
         &complete_with_weights(&rgb, &depth, &p),
-        &[name, "ints.safetensors", "is stored as I64; a weight must be a float tensor"],
+        &[
+            name,
+            "ints.safetensors",
+            "is stored as I64; a weight must be a float tensor",
+        ],
     );
 }
 
@@ -87,7 +118,11 @@ fn non_finite_weights_and_a_depth_without_valid_pixels_are_warned_about() {
     let (dir, rgb, depth) = frame_dir();
     let wdir = tempfile::tempdir().unwrap();
     let (mut tensors, meta) = tiny_tensors();
-    let nan_one = tensors.keys().find(|k| k.starts_with("refine.")).unwrap().clone();
+    let nan_one = tensors
+        .keys()
+        .find(|k| k.starts_with("refine."))
+        .unwrap()
+        .clone();
     for v in tensors.get_mut(&nan_one).unwrap().1.iter_mut() {
         *v = f32::NAN;
     }
@@ -127,14 +162,25 @@ fn headers_claiming_huge_images_are_refused_in_one_line() {
     let small = dir.path().join("small.exr");
     write_depth_exr(&small, &DepthMap::new(4, 4, vec![0.5; 16]).unwrap(), &[]).unwrap();
     let huge = dir.path().join("huge.exr");
-    std::fs::write(&huge, exr_claiming(&std::fs::read(&small).unwrap(), 100_000, 100_000)).unwrap();
+    std::fs::write(
+        &huge,
+        exr_claiming(&std::fs::read(&small).unwrap(), 100_000, 100_000),
+    )
+    .unwrap();
     assert!(std::fs::metadata(&huge).unwrap().len() < 400);
     let o = dcirnet(&["compare".as_ref(), huge.as_os_str(), small.as_os_str()]);
-    assert_one_line_error(&o, &["huge.exr: claims a 100000×100000 image; dcirnet reads images up to"]);
+    assert_one_line_error(
+        &o,
+        &["huge.exr: claims a 100000×100000 image; dcirnet reads images up to"],
+    );
 
     let (fdir, rgb, depth) = frame_dir();
     let wide = fdir.path().join("wide.png");
-    std::fs::write(&wide, png_claiming(&std::fs::read(&rgb).unwrap(), 40_000, 6)).unwrap();
+    std::fs::write(
+        &wide,
+        png_claiming(&std::fs::read(&rgb).unwrap(), 40_000, 6),
+    )
+    .unwrap();
     let o = dcirnet(&complete_args(&wide, &depth, &fdir.path().join("out.exr")));
     assert_one_line_error(&o, &["wide.png: claims a 40000×6 image"]);
 }
@@ -159,7 +205,11 @@ fn eval_over_an_empty_split_is_an_error_naming_root_and_split() {
     ]);
     assert_one_line_error(
         &o,
-        &[&root.display().to_string(), "the TransCG test split", "has no samples"],
+        &[
+            &root.display().to_string(),
+            "the TransCG test split",
+            "has no samples",
+        ],
     );
     assert_eq!(stdout(&o), "");
 }
@@ -188,7 +238,11 @@ fn compare_calls_nothing_identical_unless_it_is() {
         assert!(!out.contains("(identical)"), "{out}");
     }
     let o = dcirnet(&["compare".as_ref(), zeros.as_os_str(), zeros.as_os_str()]);
-    assert!(stdout(&o).contains("PSNR: inf dB (identical)"), "{}", stdout(&o));
+    assert!(
+        stdout(&o).contains("PSNR: inf dB (identical)"),
+        "{}",
+        stdout(&o)
+    );
 }
 
 /// A 3×2 EXR of `v` everywhere.
@@ -210,8 +264,16 @@ fn environment_and_argument_errors_say_what_they_are() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a.exr");
     write_exr_values(&a, 1.0);
-    let o = dcirnet(&["compare".as_ref(), a.as_os_str(), a.as_os_str(), "--depth-scale=0".as_ref()]);
-    assert_one_line_error(&o, &["invalid argument depth scale: must be a positive number"]);
+    let o = dcirnet(&[
+        "compare".as_ref(),
+        a.as_os_str(),
+        a.as_os_str(),
+        "--depth-scale=0".as_ref(),
+    ]);
+    assert_one_line_error(
+        &o,
+        &["invalid argument depth scale: must be a positive number"],
+    );
     let o = dcirnet(&[
         "eval".as_ref(),
         "--dataset".as_ref(),

@@ -65,10 +65,7 @@ pub fn parse_backends(value: &str) -> Result<wgpu::Backends> {
             return Err(Error::Environment {
                 name: "WGPU_BACKEND",
                 value: value.to_string(),
-                reason: format!(
-                    "unknown backend '{}'; known: {BACKEND_NAMES}",
-                    name.trim()
-                ),
+                reason: format!("unknown backend '{}'; known: {BACKEND_NAMES}", name.trim()),
             });
         }
         backends |= one;

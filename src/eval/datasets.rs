@@ -568,9 +568,9 @@ pub fn parse_transcg_root_metadata(
     let scenes = json_ids(origin, &meta, split.key())?
         .iter()
         .map(|scene| {
-            scene.parse().map_err(|_| {
-                Error::file(origin, format!("scene id {scene} is not an integer"))
-            })
+            scene
+                .parse()
+                .map_err(|_| Error::file(origin, format!("scene id {scene} is not an integer")))
         })
         .collect::<Result<Vec<u64>>>()?;
     let expected = json_u64(origin, &meta, &format!("{}_samples", split.key()))?;
@@ -666,7 +666,10 @@ impl TransCgDataset {
             let dir = root.join(format!("scene{k}"));
             let sp = dir.join("metadata.json");
             let lists = parse_transcg_scene_metadata(read_text(&sp)?.as_bytes(), &sp, split)?;
-            for (camera, list) in [TransCgCamera::D435, TransCgCamera::L515].into_iter().zip(lists) {
+            for (camera, list) in [TransCgCamera::D435, TransCgCamera::L515]
+                .into_iter()
+                .zip(lists)
+            {
                 total += list.len() as u64;
                 let wanted = match camera {
                     TransCgCamera::D435 => opts.d435,

@@ -257,7 +257,11 @@ mod tests {
         let c = compare_depth(&zeros, &ones, 0.1).unwrap();
         assert!(!c.identical());
         assert_eq!(c.peak, 3.0);
-        assert!((c.psnr - 10.0 * (9.0f64 / (14.0 / 3.0)).log10()).abs() < 1e-9, "{}", c.psnr);
+        assert!(
+            (c.psnr - 10.0 * (9.0f64 / (14.0 / 3.0)).log10()).abs() < 1e-9,
+            "{}",
+            c.psnr
+        );
         assert!(!c.to_string().contains("identical"), "{c}");
         // All NaN against finite: nothing comparable, no PSNR.
         for (a, b) in [(&nans, &zeros), (&zeros, &nans)] {
@@ -271,7 +275,11 @@ mod tests {
         partly.metres[0] = f32::NAN;
         let c = compare_depth(&ones, &partly, 0.1).unwrap();
         assert!(c.psnr.is_infinite() && !c.identical());
-        assert!(c.to_string().contains("not identical: 1 validity mismatches"), "{c}");
+        assert!(
+            c.to_string()
+                .contains("not identical: 1 validity mismatches"),
+            "{c}"
+        );
         // Both all NaN: equal everywhere.
         assert!(compare_depth(&nans, &nans, 0.0).unwrap().identical());
     }

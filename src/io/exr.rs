@@ -294,7 +294,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.starts_with("huge.exr: claims a 100000×100000 image; dcirnet reads images up to 32768"),
+            e.starts_with(
+                "huge.exr: claims a 100000×100000 image; dcirnet reads images up to 32768"
+            ),
             "{e}"
         );
         // Within the side limit, over the pixel limit.

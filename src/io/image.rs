@@ -38,8 +38,9 @@ pub(crate) fn decode_image(
     format_name: &str,
 ) -> Result<image::DynamicImage> {
     use image::ImageDecoder;
-    let unreadable =
-        |e: image::ImageError| Error::file(origin, format!("not a readable {format_name} file: {e}"));
+    let unreadable = |e: image::ImageError| {
+        Error::file(origin, format!("not a readable {format_name} file: {e}"))
+    };
     let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes));
     reader.set_format(format);
     let decoder = reader.into_decoder().map_err(unreadable)?;
@@ -269,9 +270,13 @@ mod tests {
             .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
             .unwrap();
         let png = crate::testing::craft::png_claiming(&png, 40_000, 2);
-        let e = read_gray_png_bytes(&png, Path::new("wide.png")).unwrap_err().to_string();
+        let e = read_gray_png_bytes(&png, Path::new("wide.png"))
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("wide.png: claims a 40000×2 image"), "{e}");
-        let e = read_rgb_bytes(&png, Path::new("wide.png")).unwrap_err().to_string();
+        let e = read_rgb_bytes(&png, Path::new("wide.png"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("claims a 40000×2 image"), "{e}");
     }
 

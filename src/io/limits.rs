@@ -55,12 +55,17 @@ pub fn read_bounded(path: &Path, max: u64) -> Result<Vec<u8>> {
     if meta.len() > max {
         return Err(Error::file(
             path,
-            format!("{} bytes, over the limit of {max} for this kind of file", meta.len()),
+            format!(
+                "{} bytes, over the limit of {max} for this kind of file",
+                meta.len()
+            ),
         ));
     }
     let mut bytes = Vec::with_capacity(meta.len() as usize);
     // `take` also bounds a file that grows while it is read.
-    f.take(max + 1).read_to_end(&mut bytes).map_err(|e| err(&e))?;
+    f.take(max + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| err(&e))?;
     if bytes.len() as u64 > max {
         return Err(Error::file(path, format!("over the limit of {max} bytes")));
     }
@@ -95,7 +100,10 @@ mod tests {
         std::fs::write(&p, vec![b' '; 100]).unwrap();
         assert_eq!(read_bounded(&p, 100).unwrap().len(), 100);
         let e = read_bounded(&p, 99).unwrap_err().to_string();
-        assert!(e.contains("big.json: 100 bytes, over the limit of 99"), "{e}");
+        assert!(
+            e.contains("big.json: 100 bytes, over the limit of 99"),
+            "{e}"
+        );
         assert!(read_bounded(dir.path(), 99).is_err());
     }
 }

@@ -82,8 +82,8 @@ pub fn read_npy_bytes(bytes: &[u8], origin: &Path) -> Result<NpyArray> {
         )));
     }
     let data_bytes = bytes.len() - (len_at + len_size + header_len);
-    let npy = npyz::NpyFile::new(bytes)
-        .map_err(|e| err(format!("not a readable .npy file: {e}")))?;
+    let npy =
+        npyz::NpyFile::new(bytes).map_err(|e| err(format!("not a readable .npy file: {e}")))?;
     let dtype = npy.dtype();
     let ts: TypeStr = match &dtype {
         npyz::DType::Plain(ts) => ts.clone(),

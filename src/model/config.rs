@@ -39,23 +39,108 @@ impl Limit {
 /// ([`DcirConfig::paper`]) where the engine allows any value; together with
 /// [`MAX_WEIGHT_VALUES`] they bound what a weights file's configuration can make dcirnet build.
 pub const LIMITS: &[Limit] = &[
-    Limit { key: "embed_dim", min: 1, max: 512, why: "paper 96, tiny 32" },
-    Limit { key: "depths (entries)", min: 2, max: 6, why: "stages; paper and tiny 4, the decoder needs 2" },
-    Limit { key: "depths", min: 1, max: 32, why: "blocks per stage; paper up to 6" },
-    Limit { key: "num_heads (entries)", min: 2, max: 6, why: "one per stage" },
-    Limit { key: "num_heads", min: 1, max: 64, why: "paper up to 24" },
-    Limit { key: "window_size", min: 7, max: 7, why: "the attention kernel is built for 7" },
-    Limit { key: "shift_size", min: 0, max: 6, why: "below window_size; paper 3" },
-    Limit { key: "mlp_ratio", min: 1, max: 16, why: "paper 4" },
-    Limit { key: "patch_size", min: 1, max: 16, why: "paper 4" },
-    Limit { key: "in_chans", min: 3, max: 3, why: "both branches read 3 channels (RGB, XYZ)" },
-    Limit { key: "decoder_channels", min: 1, max: 2048, why: "paper 512, tiny 64" },
-    Limit { key: "pool_scales (entries)", min: 1, max: 8, why: "paper 4" },
-    Limit { key: "pool_scales", min: 1, max: 64, why: "paper up to 6" },
-    Limit { key: "refine_channels", min: 1, max: 512, why: "paper 32, tiny 16" },
-    Limit { key: "cspn_steps", min: 1, max: 128, why: "paper 12" },
-    Limit { key: "cspn_kernels (entries)", min: 3, max: 3, why: "the refinement has three kernel sizes" },
-    Limit { key: "cspn_kernels", min: 1, max: 7, why: "odd, paper 3, 5, 7" },
+    Limit {
+        key: "embed_dim",
+        min: 1,
+        max: 512,
+        why: "paper 96, tiny 32",
+    },
+    Limit {
+        key: "depths (entries)",
+        min: 2,
+        max: 6,
+        why: "stages; paper and tiny 4, the decoder needs 2",
+    },
+    Limit {
+        key: "depths",
+        min: 1,
+        max: 32,
+        why: "blocks per stage; paper up to 6",
+    },
+    Limit {
+        key: "num_heads (entries)",
+        min: 2,
+        max: 6,
+        why: "one per stage",
+    },
+    Limit {
+        key: "num_heads",
+        min: 1,
+        max: 64,
+        why: "paper up to 24",
+    },
+    Limit {
+        key: "window_size",
+        min: 7,
+        max: 7,
+        why: "the attention kernel is built for 7",
+    },
+    Limit {
+        key: "shift_size",
+        min: 0,
+        max: 6,
+        why: "below window_size; paper 3",
+    },
+    Limit {
+        key: "mlp_ratio",
+        min: 1,
+        max: 16,
+        why: "paper 4",
+    },
+    Limit {
+        key: "patch_size",
+        min: 1,
+        max: 16,
+        why: "paper 4",
+    },
+    Limit {
+        key: "in_chans",
+        min: 3,
+        max: 3,
+        why: "both branches read 3 channels (RGB, XYZ)",
+    },
+    Limit {
+        key: "decoder_channels",
+        min: 1,
+        max: 2048,
+        why: "paper 512, tiny 64",
+    },
+    Limit {
+        key: "pool_scales (entries)",
+        min: 1,
+        max: 8,
+        why: "paper 4",
+    },
+    Limit {
+        key: "pool_scales",
+        min: 1,
+        max: 64,
+        why: "paper up to 6",
+    },
+    Limit {
+        key: "refine_channels",
+        min: 1,
+        max: 512,
+        why: "paper 32, tiny 16",
+    },
+    Limit {
+        key: "cspn_steps",
+        min: 1,
+        max: 128,
+        why: "paper 12",
+    },
+    Limit {
+        key: "cspn_kernels (entries)",
+        min: 3,
+        max: 3,
+        why: "the refinement has three kernel sizes",
+    },
+    Limit {
+        key: "cspn_kernels",
+        min: 1,
+        max: 7,
+        why: "odd, paper 3, 5, 7",
+    },
 ];
 
 /// The most weight values a configuration may have: about 3× the paper's 91 million (1 GiB as
@@ -244,10 +329,7 @@ impl DcirConfig {
             ));
         }
         if self.cspn_kernels.iter().any(|k| k % 2 == 0) {
-            return bad(format!(
-                "cspn_kernels {:?} must be odd",
-                self.cspn_kernels
-            ));
+            return bad(format!("cspn_kernels {:?} must be odd", self.cspn_kernels));
         }
         let params = self.value_count();
         if params > MAX_WEIGHT_VALUES {
@@ -303,7 +385,11 @@ mod tests {
     fn presets_are_within_the_limits() {
         for c in [DcirConfig::paper(), DcirConfig::tiny(), DcirConfig::micro()] {
             c.validate().unwrap();
-            assert!(c.value_count() < MAX_WEIGHT_VALUES / 2, "{}", c.value_count());
+            assert!(
+                c.value_count() < MAX_WEIGHT_VALUES / 2,
+                "{}",
+                c.value_count()
+            );
         }
     }
 
@@ -311,19 +397,63 @@ mod tests {
     fn every_value_is_bounded_with_a_message_naming_it() {
         let tiny = DcirConfig::tiny().to_json();
         let cases = [
-            ("\"cspn_steps\":12", "\"cspn_steps\":100000", "cspn_steps = 100000 is outside the allowed 1..=128"),
-            ("\"cspn_steps\":12", "\"cspn_steps\":0", "cspn_steps = 0 is outside"),
-            ("\"depths\":[2,2,2,2]", "\"depths\":[2,1000000000,2,2]", "depths[1] = 1000000000 is outside the allowed 1..=32"),
-            ("\"embed_dim\":32", "\"embed_dim\":4096", "embed_dim = 4096 is outside the allowed 1..=512"),
-            ("\"decoder_channels\":64", "\"decoder_channels\":0", "decoder_channels = 0"),
-            ("\"refine_channels\":16", "\"refine_channels\":100000", "refine_channels = 100000"),
+            (
+                "\"cspn_steps\":12",
+                "\"cspn_steps\":100000",
+                "cspn_steps = 100000 is outside the allowed 1..=128",
+            ),
+            (
+                "\"cspn_steps\":12",
+                "\"cspn_steps\":0",
+                "cspn_steps = 0 is outside",
+            ),
+            (
+                "\"depths\":[2,2,2,2]",
+                "\"depths\":[2,1000000000,2,2]",
+                "depths[1] = 1000000000 is outside the allowed 1..=32",
+            ),
+            (
+                "\"embed_dim\":32",
+                "\"embed_dim\":4096",
+                "embed_dim = 4096 is outside the allowed 1..=512",
+            ),
+            (
+                "\"decoder_channels\":64",
+                "\"decoder_channels\":0",
+                "decoder_channels = 0",
+            ),
+            (
+                "\"refine_channels\":16",
+                "\"refine_channels\":100000",
+                "refine_channels = 100000",
+            ),
             ("\"mlp_ratio\":4", "\"mlp_ratio\":1000", "mlp_ratio = 1000"),
             ("\"patch_size\":4", "\"patch_size\":0", "patch_size = 0"),
-            ("\"window_size\":7", "\"window_size\":70000", "window_size = 70000"),
-            ("\"num_heads\":[1,2,4,8]", "\"num_heads\":[1,2,4,800]", "num_heads[3] = 800"),
-            ("\"pool_scales\":[1,2,3,6]", "\"pool_scales\":[1,2,3,60000]", "pool_scales[3] = 60000"),
-            ("\"cspn_kernels\":[3,5,7]", "\"cspn_kernels\":[3,5,9]", "cspn_kernels[2] = 9"),
-            ("\"cspn_kernels\":[3,5,7]", "\"cspn_kernels\":[3,5,6]", "must be odd"),
+            (
+                "\"window_size\":7",
+                "\"window_size\":70000",
+                "window_size = 70000",
+            ),
+            (
+                "\"num_heads\":[1,2,4,8]",
+                "\"num_heads\":[1,2,4,800]",
+                "num_heads[3] = 800",
+            ),
+            (
+                "\"pool_scales\":[1,2,3,6]",
+                "\"pool_scales\":[1,2,3,60000]",
+                "pool_scales[3] = 60000",
+            ),
+            (
+                "\"cspn_kernels\":[3,5,7]",
+                "\"cspn_kernels\":[3,5,9]",
+                "cspn_kernels[2] = 9",
+            ),
+            (
+                "\"cspn_kernels\":[3,5,7]",
+                "\"cspn_kernels\":[3,5,6]",
+                "must be odd",
+            ),
         ];
         for (from, to, want) in cases {
             let json = tiny.replace(from, to);
@@ -338,12 +468,19 @@ mod tests {
         wide.depths = vec![32; 6];
         wide.num_heads = vec![1; 6];
         let e = wide.validate().unwrap_err().to_string();
-        assert!(e.contains("weight values, over the limit of 268435456"), "{e}");
+        assert!(
+            e.contains("weight values, over the limit of 268435456"),
+            "{e}"
+        );
         let many = format!("[{}]", vec!["2"; 1000].join(","));
         let e = DcirConfig::from_json(&tiny.replace("[2,2,2,2]", &many)).unwrap_err();
         assert!(e.to_string().contains("depths (entries) = 1000"), "{e}");
         let e = DcirConfig::from_json("{not json").unwrap_err();
         assert!(std::error::Error::source(&e).is_some());
-        assert!(e.one_line().starts_with("configuration: malformed JSON: "), "{}", e.one_line());
+        assert!(
+            e.one_line().starts_with("configuration: malformed JSON: "),
+            "{}",
+            e.one_line()
+        );
     }
 }

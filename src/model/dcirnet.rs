@@ -7,8 +7,8 @@ use super::decoder::{decoder, CatMode};
 use super::refinement::refinement;
 use super::{fusion::fusion, schema, WeightStore};
 use crate::error::{Error, Result};
-use crate::warning::Warning;
 use crate::graph::{Graph, Layout, TensorId};
+use crate::warning::Warning;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -180,4 +180,97 @@ fn scan_weights<'a>(
         });
     }
     Ok(warnings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::config::{CONFIG_KEY, FORMAT};
+    use crate::testing::loaders::smallest_config;
+    use safetensors::{tensor::TensorView, Dtype};
+
+    /// A weights file of the smallest configuration, every tensor as `dtype_of(name)` with the
+    /// values of `value(name, i)`.
+    fn weights(
+        dtype_of: impl Fn(&str) -> Dtype,
+        value: impl Fn(&str, usize) -> f64,
+    ) -> WeightStore {
+        let cfg = smallest_config();
+        let data: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = schema::model(&cfg)
+            .into_iter()
+            .map(|(name, shape)| {
+                let n: usize = shape.iter().product();
+                let dtype = dtype_of(&name);
+                let bytes = (0..n)
+                    .flat_map(|i| {
+                        let v = value(&name, i);
+                        match dtype {
+                            Dtype::F64 => v.to_le_bytes().to_vec(),
+                            Dtype::I64 => (v as i64).to_le_bytes().to_vec(),
+                            _ => (v as f32).to_le_bytes().to_vec(),
+                        }
+                    })
+                    .collect();
+                (name, shape, dtype, bytes)
+            })
+            .collect();
+        let views = data
+            .iter()
+            .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap()));
+        let meta = [
+            ("format".to_string(), FORMAT.to_string()),
+            (CONFIG_KEY.to_string(), cfg.to_json()),
+        ];
+        let bytes = safetensors::serialize(views, Some(meta.into_iter().collect())).unwrap();
+        WeightStore::from_bytes(bytes, Path::new("w.safetensors")).unwrap()
+    }
+
+    #[test]
+    fn weights_are_scanned_for_integer_types_non_finite_values_and_conversions() {
+        let sound = DcirNet::from_store(weights(|_| Dtype::F32, |_, i| i as f64 * 0.01)).unwrap();
+        assert!(sound.warnings().is_empty());
+
+        let target = "refine.neck_reduce.conv.weight";
+        let nan = DcirNet::from_store(weights(
+            |_| Dtype::F32,
+            |n, i| if n == target && i < 2 { f64::NAN } else { 0.1 },
+        ))
+        .unwrap();
+        assert_eq!(
+            nan.warnings(),
+            [Warning::NonFiniteWeights {
+                tensors: 1,
+                values: 2,
+                first: target.into()
+            }]
+        );
+
+        // f64 is rounded (with a warning); a value beyond f32's range becomes inf and is counted.
+        let f64s = DcirNet::from_store(weights(
+            |n| if n == target { Dtype::F64 } else { Dtype::F32 },
+            |n, i| if n == target && i == 0 { 1e300 } else { 0.1 },
+        ))
+        .unwrap();
+        assert_eq!(f64s.warnings().len(), 2, "{:?}", f64s.warnings());
+        assert!(
+            matches!(&f64s.warnings()[0], Warning::ConvertedWeights { tensors: 1, first, .. } if first == target)
+        );
+        assert!(matches!(
+            &f64s.warnings()[1],
+            Warning::NonFiniteWeights { values: 1, .. }
+        ));
+
+        let e = DcirNet::from_store(weights(
+            |n| if n == target { Dtype::I64 } else { Dtype::F32 },
+            |_, _| 1.0,
+        ))
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(e.contains(&format!("{target} (in w.safetensors)")), "{e}");
+        assert!(
+            e.contains("is stored as I64; a weight must be a float tensor"),
+            "{e}"
+        );
+    }
 }

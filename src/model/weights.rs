@@ -66,14 +66,14 @@ impl WeightStore {
         };
         if bytes.len() < 8 {
             return Err(file_err(format!(
-                "not a safetensors file: {} bytes, shorter than the 8-byte header size",
+                "not a safetensors file: {} bytes, shorter than the 8-byte header length",
                 bytes.len()
             )));
         }
         let header = u64::from_le_bytes(bytes[..8].try_into().expect("8 bytes"));
         if header > MAX_HEADER_BYTES {
             return Err(file_err(format!(
-                "safetensors header of {header} bytes, over the limit of {MAX_HEADER_BYTES}"
+                "not a safetensors file: its header claims {header} bytes, over the limit of {MAX_HEADER_BYTES}"
             )));
         }
         let (_, meta) = SafeTensors::read_metadata(&bytes)
@@ -358,5 +358,39 @@ impl WeightStore {
                 list(misshaped.clone())
             ),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_size_and_tensor_count_are_bounded() {
+        let origin = Path::new("w.safetensors");
+        let mut claims = (MAX_HEADER_BYTES + 1).to_le_bytes().to_vec();
+        claims.extend_from_slice(b"{}");
+        let e = WeightStore::from_bytes(claims, origin)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("its header claims 4194305 bytes, over the limit of 4194304"),
+            "{e}"
+        );
+        let e = WeightStore::from_bytes(vec![1, 2, 3], origin)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("shorter than the 8-byte header length"), "{e}");
+
+        let many: BTreeMap<String, (Vec<usize>, Vec<f32>)> = (0..=MAX_TENSORS)
+            .map(|i| (format!("t{i}"), (vec![1], vec![0.0])))
+            .collect();
+        let e = WeightStore::from_tensors(&many, BTreeMap::new(), origin)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("16385 tensors, over the limit of 16384"), "{e}");
     }
 }

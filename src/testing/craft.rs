@@ -48,13 +48,32 @@ pub fn png_claiming(png: &[u8], width: u32, height: u32) -> Vec<u8> {
     out
 }
 
+/// Recomputes the CRC of every whole chunk of a PNG (after the 8-byte signature), so that a
+/// mutated file reaches the decoder instead of stopping at the first checksum.
+pub fn fix_png_crcs(png: &mut [u8]) {
+    let mut at = 8usize;
+    while at + 12 <= png.len() {
+        let len = u32::from_be_bytes(png[at..at + 4].try_into().expect("4 bytes")) as usize;
+        let Some(end) = at.checked_add(8 + len).filter(|&e| e + 4 <= png.len()) else {
+            return;
+        };
+        let crc = crc32(&png[at + 4..end]);
+        png[end..end + 4].copy_from_slice(&crc.to_be_bytes());
+        at = end + 4;
+    }
+}
+
 /// The CRC-32 of PNG chunks (ISO 3309).
 fn crc32(bytes: &[u8]) -> u32 {
     let mut c = !0u32;
     for &b in bytes {
         c ^= b as u32;
         for _ in 0..8 {
-            c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+            c = if c & 1 != 0 {
+                0xedb8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
         }
     }
     !c

@@ -11,8 +11,8 @@ use crate::io::image::{read_gray_png_bytes, read_rgb_bytes};
 use crate::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use crate::io::npy::read_npy_bytes;
 use crate::model::config::{CONFIG_KEY, FORMAT};
-use crate::testing::craft::npy_bytes;
 use crate::model::{schema, DcirConfig, DcirNet, WeightStore};
+use crate::testing::craft::{fix_png_crcs, npy_bytes};
 use std::path::Path;
 
 /// A loader under test.
@@ -125,6 +125,14 @@ impl Loader {
         }
     }
 
+    /// Makes a mutated file consistent where its format has checksums (PNG chunks' CRCs), so
+    /// that the mutation reaches the decoder; the fuzzer does this for every other case.
+    pub fn repair(self, bytes: &mut [u8]) {
+        if matches!(self, Loader::DepthPng | Loader::RgbPng | Loader::MaskPng) {
+            fix_png_crcs(bytes);
+        }
+    }
+
     /// Valid files for this loader, small enough for thousands of cases a second.
     pub fn seeds(self) -> Vec<Vec<u8>> {
         match self {
@@ -192,7 +200,9 @@ fn weights_seed(f16: bool) -> Vec<u8> {
             let n: usize = shape.iter().product();
             let values = (0..n).map(|j| ((i * 7 + j) % 13) as f32 * 0.05 - 0.3);
             let bytes = if f16 {
-                values.flat_map(|v| half::f16::from_f32(v).to_le_bytes()).collect()
+                values
+                    .flat_map(|v| half::f16::from_f32(v).to_le_bytes())
+                    .collect()
             } else {
                 values.flat_map(|v| v.to_le_bytes()).collect()
             };
@@ -214,9 +224,9 @@ fn weights_seed(f16: bool) -> Vec<u8> {
 }
 
 fn gray16(w: u32, h: u32) -> image::DynamicImage {
-    image::DynamicImage::ImageLuma16(
-        image::ImageBuffer::from_fn(w, h, |x, y| image::Luma([(300 + 40 * x + 7 * y) as u16])),
-    )
+    image::DynamicImage::ImageLuma16(image::ImageBuffer::from_fn(w, h, |x, y| {
+        image::Luma([(300 + 40 * x + 7 * y) as u16])
+    }))
 }
 
 fn gray8(w: u32, h: u32) -> image::DynamicImage {

@@ -70,7 +70,7 @@ impl std::fmt::Display for Failure {
 }
 
 /// Runs `loader` on its seeds (which must load), then on mutations of them until `budget`
-/// is spent. Case `i` is a function of `(seed, i)` only, so a failure is reproducible. With
+/// is spent (every odd case [`Loader::repair`]ed). Case `i` is a function of `(seed, i)` only, so a failure is reproducible. With
 /// `alloc` (the binary's global allocator), a case whose memory peak exceeds `max_peak`
 /// fails; single allocations are bounded by the allocator's own limit
 /// ([`CountingAlloc::set_limit`]).
@@ -121,7 +121,11 @@ pub fn fuzz(
     };
     for s in &seeds {
         if !run_one(None, s.clone(), &mut stats)? {
-            let e = loader.load(s).err().map(|e| e.to_string()).unwrap_or_default();
+            let e = loader
+                .load(s)
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
             return Err(Failure {
                 case: None,
                 what: format!("the seed does not load: {e}"),
@@ -138,7 +142,10 @@ pub fn fuzz(
         }
         let mut rng = Rng::new(seed ^ case.wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let pick = &seeds[rng.below(seeds.len() as u64) as usize];
-        let input = mutate(pick, &mut rng);
+        let mut input = mutate(pick, &mut rng);
+        if case % 2 == 1 {
+            loader.repair(&mut input);
+        }
         if run_one(Some(case), input, &mut stats)? {
             stats.ok += 1;
         } else {

@@ -156,7 +156,11 @@ pub fn tiny_tensors() -> (Tensors, std::collections::HashMap<String, String>) {
     (tensors, meta)
 }
 
-pub fn write_weights(path: &Path, tensors: &Tensors, meta: std::collections::HashMap<String, String>) {
+pub fn write_weights(
+    path: &Path,
+    tensors: &Tensors,
+    meta: std::collections::HashMap<String, String>,
+) {
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
         .iter()
         .map(|(n, (shape, data))| {

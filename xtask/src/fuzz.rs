@@ -13,7 +13,12 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let which = args
         .first()
         .filter(|a| !a.starts_with("--"))
-        .ok_or_else(|| format!("usage: cargo xtask fuzz LOADER|all [--seconds N]; loaders: {}", names.join(", ")))?;
+        .ok_or_else(|| {
+            format!(
+                "usage: cargo xtask fuzz LOADER|all [--seconds N]; loaders: {}",
+                names.join(", ")
+            )
+        })?;
     let loaders: Vec<Loader> = if which == "all" {
         Loader::ALL.to_vec()
     } else {
@@ -22,7 +27,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
     };
     let number = |name: &str, default: u64| -> Result<u64, String> {
         flag(args, name).map_or(Ok(default), |v| {
-            v.parse().map_err(|_| format!("{name} {v} is not a whole number"))
+            v.parse()
+                .map_err(|_| format!("{name} {v} is not a whole number"))
         })
     };
     let seconds = number("--seconds", 60)?;
