@@ -86,9 +86,9 @@ fn report_refusal(size: usize, limit: usize) {
     use std::io::Write;
     let mut buf = [0u8; 128];
     let mut cursor = std::io::Cursor::new(&mut buf[..]);
-    let _ = write!(
+    let _ = writeln!(
         cursor,
-        "fuzz: an allocation of {size} bytes, over the limit of {limit}\n"
+        "fuzz: an allocation of {size} bytes, over the limit of {limit}"
     );
     let n = cursor.position() as usize;
     let _ = std::io::stderr().write_all(&buf[..n]);
