@@ -163,7 +163,10 @@ fn heatmap_never_overwrites_an_input() {
 fn bad_arguments_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = two_maps(dir.path(), 0.0);
-    assert_one_line_error(&compare(&a, &b, &["--tol=-1"]), &["--tol must be"]);
+    assert_one_line_error(
+        &compare(&a, &b, &["--tol=-1"]),
+        &["invalid argument --tol: must be"],
+    );
     // clap's own usage errors also exit 2 (several lines of usage, so only the code is checked).
     let o = compare(&a, &b, &["--tol", "abc"]);
     assert_eq!(o.status.code(), Some(2));
@@ -346,24 +349,6 @@ fn batch_globs_pair_transcg_style_names() {
     );
 }
 
-/// Runs `complete` with `extra` arguments; checks exit 2, one line
-/// with `needles`, and that the directory holds only the inputs afterwards.
-fn assert_complete_fails(rgb: &Path, depth: &Path, extra: &[&str], needles: &[&str]) {
-    let dir = rgb.parent().unwrap();
-    let before = entries(dir);
-    let out = dir.join("out.exr");
-    let prev = dir.join("prev.png");
-    let mut args = complete_args(rgb, depth, &out);
-    if extra.contains(&"--weights") {
-        args.truncate(args.len() - 2); // the test's own weights replace the tiny ones
-    }
-    args.extend(["--preview".as_ref(), prev.as_os_str()]);
-    args.extend(extra.iter().map(OsStr::new));
-    let o = run(&args);
-    assert_one_line_error(&o, needles);
-    assert_eq!(entries(dir), before, "partial output left");
-}
-
 #[test]
 fn complete_refuses_unreadable_and_corrupt_files() {
     let (dir, rgb, depth) = frame_dir();
@@ -477,39 +462,6 @@ fn sizes_beyond_the_device_limits_are_refused() {
         "100000".as_ref(),
     ]);
     assert_one_line_error(&o, &["over the device's", "use a smaller input size"]);
-}
-
-/// Tensors by name: shape and values.
-type Tensors = std::collections::BTreeMap<String, (Vec<usize>, Vec<f32>)>;
-
-/// The tiny weights' tensors and metadata, for writing altered copies.
-fn tiny_tensors() -> (Tensors, std::collections::HashMap<String, String>) {
-    let store = dcirnet::model::WeightStore::open(tiny_weights()).unwrap();
-    let tensors = store
-        .names()
-        .map(|n| (n.to_string(), store.get_any(n).unwrap()))
-        .collect();
-    let meta = ["format", "dcirnet.config"]
-        .iter()
-        .map(|k| (k.to_string(), store.metadata(k).unwrap().to_string()))
-        .collect();
-    (tensors, meta)
-}
-
-fn write_weights(path: &Path, tensors: &Tensors, meta: std::collections::HashMap<String, String>) {
-    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
-        .iter()
-        .map(|(n, (shape, data))| {
-            let v = safetensors::tensor::TensorView::new(
-                safetensors::Dtype::F32,
-                shape.clone(),
-                bytemuck::cast_slice(data),
-            )
-            .unwrap();
-            (n.clone(), v)
-        })
-        .collect();
-    std::fs::write(path, safetensors::serialize(views, Some(meta)).unwrap()).unwrap();
 }
 
 #[test]
@@ -825,6 +777,6 @@ fn bench_prints_its_rows() {
             "--runs".as_ref(),
             "0".as_ref(),
         ]),
-        &["--runs must be at least 1"],
+        &["invalid argument --runs: must be at least 1"],
     );
 }

@@ -8,6 +8,7 @@ use super::refinement::refinement;
 use super::{fusion::fusion, schema, WeightStore};
 use crate::error::{Error, Result};
 use crate::graph::{Graph, Layout, TensorId};
+use crate::warning::Warning;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -24,6 +25,7 @@ use std::sync::Arc;
 pub struct DcirNet {
     store: Arc<WeightStore>,
     cfg: DcirConfig,
+    warnings: Vec<Warning>,
 }
 
 /// The tensors of one forward pass at the network size (all channels-last).
@@ -60,14 +62,27 @@ impl DcirNet {
         Self::with_config(store, cfg)
     }
 
-    /// A network from weights and an explicit configuration.
+    /// A network from weights and an explicit configuration. Every expected tensor must be
+    /// stored as a float type: an integer tensor where a weight belongs is refused (it is a
+    /// wrong export, and a cast would silently lose every fraction), f64 tensors are rounded to
+    /// f32 with a [`Warning::ConvertedWeights`], and NaN or infinite values give a
+    /// [`Warning::NonFiniteWeights`] ([`DcirNet::warnings`]).
     pub fn with_config(store: WeightStore, cfg: DcirConfig) -> Result<Self> {
         cfg.validate()?;
-        store.check(&schema::model(&cfg), &schema::is_ignored_buffer)?;
+        let expected = schema::model(&cfg);
+        store.check(&expected, &schema::is_ignored_buffer)?;
+        let warnings = scan_weights(&store, expected.keys())?;
         Ok(DcirNet {
             store: Arc::new(store),
             cfg,
+            warnings,
         })
+    }
+
+    /// What loading the weights found worth telling (converted types, non-finite values);
+    /// empty for a sound weights file.
+    pub fn warnings(&self) -> &[Warning] {
+        &self.warnings
     }
 
     /// The configuration.
@@ -116,5 +131,146 @@ impl DcirNet {
             fused,
             f_dec: dec.f_dec,
         })
+    }
+}
+
+/// Refuses integer tensors among `names` and collects the warnings of [`DcirNet::with_config`].
+fn scan_weights<'a>(
+    store: &WeightStore,
+    names: impl Iterator<Item = &'a String>,
+) -> Result<Vec<Warning>> {
+    let (mut converted, mut first_converted) = (0usize, None);
+    let (mut bad_tensors, mut bad_values, mut first_bad) = (0usize, 0u64, None);
+    for name in names {
+        let Some(scan) = store.scan(name) else {
+            continue;
+        };
+        if !scan.is_float {
+            return Err(Error::Tensor {
+                name: format!("{name} (in {})", store.origin().display()),
+                reason: format!(
+                    "is stored as {:?}; a weight must be a float tensor (F32, F16, BF16 or F64)",
+                    scan.dtype
+                ),
+            });
+        }
+        if scan.dtype == safetensors::Dtype::F64 {
+            converted += 1;
+            first_converted.get_or_insert_with(|| name.clone());
+        }
+        if scan.non_finite > 0 {
+            bad_tensors += 1;
+            bad_values += scan.non_finite;
+            first_bad.get_or_insert_with(|| name.clone());
+        }
+    }
+    let mut warnings = Vec::new();
+    if let Some(first) = first_converted {
+        warnings.push(Warning::ConvertedWeights {
+            tensors: converted,
+            from: "F64".into(),
+            first,
+        });
+    }
+    if let Some(first) = first_bad {
+        warnings.push(Warning::NonFiniteWeights {
+            tensors: bad_tensors,
+            values: bad_values,
+            first,
+        });
+    }
+    Ok(warnings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::config::{CONFIG_KEY, FORMAT};
+    use crate::testing::loaders::smallest_config;
+    use safetensors::{tensor::TensorView, Dtype};
+
+    /// A weights file of the smallest configuration, every tensor as `dtype_of(name)` with the
+    /// values of `value(name, i)`.
+    fn weights(
+        dtype_of: impl Fn(&str) -> Dtype,
+        value: impl Fn(&str, usize) -> f64,
+    ) -> WeightStore {
+        let cfg = smallest_config();
+        let data: Vec<(String, Vec<usize>, Dtype, Vec<u8>)> = schema::model(&cfg)
+            .into_iter()
+            .map(|(name, shape)| {
+                let n: usize = shape.iter().product();
+                let dtype = dtype_of(&name);
+                let bytes = (0..n)
+                    .flat_map(|i| {
+                        let v = value(&name, i);
+                        match dtype {
+                            Dtype::F64 => v.to_le_bytes().to_vec(),
+                            Dtype::I64 => (v as i64).to_le_bytes().to_vec(),
+                            _ => (v as f32).to_le_bytes().to_vec(),
+                        }
+                    })
+                    .collect();
+                (name, shape, dtype, bytes)
+            })
+            .collect();
+        let views = data
+            .iter()
+            .map(|(n, s, d, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap()));
+        let meta = [
+            ("format".to_string(), FORMAT.to_string()),
+            (CONFIG_KEY.to_string(), cfg.to_json()),
+        ];
+        let bytes = safetensors::serialize(views, Some(meta.into_iter().collect())).unwrap();
+        WeightStore::from_bytes(bytes, Path::new("w.safetensors")).unwrap()
+    }
+
+    #[test]
+    fn weights_are_scanned_for_integer_types_non_finite_values_and_conversions() {
+        let sound = DcirNet::from_store(weights(|_| Dtype::F32, |_, i| i as f64 * 0.01)).unwrap();
+        assert!(sound.warnings().is_empty());
+
+        let target = "refine.neck_reduce.conv.weight";
+        let nan = DcirNet::from_store(weights(
+            |_| Dtype::F32,
+            |n, i| if n == target && i < 2 { f64::NAN } else { 0.1 },
+        ))
+        .unwrap();
+        assert_eq!(
+            nan.warnings(),
+            [Warning::NonFiniteWeights {
+                tensors: 1,
+                values: 2,
+                first: target.into()
+            }]
+        );
+
+        // f64 is rounded (with a warning); a value beyond f32's range becomes inf and is counted.
+        let f64s = DcirNet::from_store(weights(
+            |n| if n == target { Dtype::F64 } else { Dtype::F32 },
+            |n, i| if n == target && i == 0 { 1e300 } else { 0.1 },
+        ))
+        .unwrap();
+        assert_eq!(f64s.warnings().len(), 2, "{:?}", f64s.warnings());
+        assert!(
+            matches!(&f64s.warnings()[0], Warning::ConvertedWeights { tensors: 1, first, .. } if first == target)
+        );
+        assert!(matches!(
+            &f64s.warnings()[1],
+            Warning::NonFiniteWeights { values: 1, .. }
+        ));
+
+        let e = DcirNet::from_store(weights(
+            |n| if n == target { Dtype::I64 } else { Dtype::F32 },
+            |_, _| 1.0,
+        ))
+        .err()
+        .unwrap()
+        .to_string();
+        assert!(e.contains(&format!("{target} (in w.safetensors)")), "{e}");
+        assert!(
+            e.contains("is stored as I64; a weight must be a float tensor"),
+            "{e}"
+        );
     }
 }

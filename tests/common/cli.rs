@@ -1,5 +1,5 @@
-//! Helpers of the command-line tests (`tests/cli.rs`, `tests/cli_outputs.rs`): running the
-//! binary, checking its errors, and writing small frames for `complete`.
+//! Running the `dcirnet` binary from tests: its output, the one-line error check, and the
+//! frames and weights files the command-line tests write.
 
 use dcirnet::io::depth::{write_png_u16, DepthMap};
 use dcirnet::io::image::{write_rgb_png, RgbImage};
@@ -7,6 +7,9 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::LazyLock;
+
+/// Tensors by name: shape and values.
+pub type Tensors = std::collections::BTreeMap<String, (Vec<usize>, Vec<f32>)>;
 
 /// Runs the binary. The first-run compile notice is switched off: whether the driver's shader
 /// cache is warm depends on the test order and the machine, and the tests count stderr lines
@@ -132,4 +135,56 @@ pub fn frame_dir() -> (tempfile::TempDir, PathBuf, PathBuf) {
     let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
     write_frame(&rgb, &depth, 8, 6, 1);
     (dir, rgb, depth)
+}
+
+/// Runs `complete` with `extra` arguments; checks exit 2, one line
+/// with `needles`, and that the directory holds only the inputs afterwards.
+pub fn assert_complete_fails(rgb: &Path, depth: &Path, extra: &[&str], needles: &[&str]) {
+    let dir = rgb.parent().unwrap();
+    let before = entries(dir);
+    let out = dir.join("out.exr");
+    let prev = dir.join("prev.png");
+    let mut args = complete_args(rgb, depth, &out);
+    if extra.contains(&"--weights") {
+        args.truncate(args.len() - 2); // the test's own weights replace the tiny ones
+    }
+    args.extend(["--preview".as_ref(), prev.as_os_str()]);
+    args.extend(extra.iter().map(OsStr::new));
+    let o = run(&args);
+    assert_one_line_error(&o, needles);
+    assert_eq!(entries(dir), before, "partial output left");
+}
+
+/// The tiny weights' tensors and metadata, for writing altered copies.
+pub fn tiny_tensors() -> (Tensors, std::collections::HashMap<String, String>) {
+    let store = dcirnet::model::WeightStore::open(tiny_weights()).unwrap();
+    let tensors = store
+        .names()
+        .map(|n| (n.to_string(), store.get_any(n).unwrap()))
+        .collect();
+    let meta = ["format", "dcirnet.config"]
+        .iter()
+        .map(|k| (k.to_string(), store.metadata(k).unwrap().to_string()))
+        .collect();
+    (tensors, meta)
+}
+
+pub fn write_weights(
+    path: &Path,
+    tensors: &Tensors,
+    meta: std::collections::HashMap<String, String>,
+) {
+    let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
+        .iter()
+        .map(|(n, (shape, data))| {
+            let v = safetensors::tensor::TensorView::new(
+                safetensors::Dtype::F32,
+                shape.clone(),
+                bytemuck::cast_slice(data),
+            )
+            .unwrap();
+            (n.clone(), v)
+        })
+        .collect();
+    std::fs::write(path, safetensors::serialize(views, Some(meta)).unwrap()).unwrap();
 }

@@ -20,6 +20,9 @@
 //! - `interop [--python PY]`: writes every depth output format with the CLI on the bundled
 //!   sample and reads each back with OpenCV, the OpenEXR bindings, numpy and dcirnet's own
 //!   reader (a Python environment from PyPI in `.venv-interop/`); non-zero on a mismatch.
+//! - `fuzz LOADER|all [--seconds N] [--seed S]`: the mutation fuzzer of the loaders
+//!   (`dcirnet::testing`, the same one `tests/fuzz_loaders.rs` runs for a fixed number of cases)
+//!   for N seconds per loader (default 60), with the counts and the memory peaks.
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -35,6 +38,7 @@ mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_model;
+mod fuzz;
 mod interop;
 mod jit;
 mod load;
@@ -46,6 +50,11 @@ use dcirnet::model::WeightStore;
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
 
+/// Counts allocations for `fuzz` (the memory bound of each case); a plain pass-through with
+/// relaxed counters for every other task.
+#[global_allocator]
+static ALLOC: dcirnet::testing::CountingAlloc = dcirnet::testing::CountingAlloc::new();
+
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
@@ -55,6 +64,7 @@ fn main() {
         Some("pipelines") => pipelines::run(&args[1..]),
         Some("jit") => jit::run(&args[1..]),
         Some("load") => load::run(&args[1..]),
+        Some("fuzz") => fuzz::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -70,7 +80,7 @@ fn main() {
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
              | cargo xtask pipelines [...] | cargo xtask jit KEY... \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
-             | cargo xtask load [--clients C] [--requests R] [...]"
+             | cargo xtask load [--clients C] [--requests R] [...] | cargo xtask fuzz LOADER|all [--seconds N]"
                 .to_string(),
         ),
     };
