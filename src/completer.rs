@@ -4,20 +4,45 @@
 
 use crate::context::{GpuContext, KernelProfile};
 use crate::error::{Error, Result};
-use crate::graph::{Graph, Layout, PreparedGraph, TensorId};
+use crate::graph::{check_limits, Graph, Layout, PreparedGraph, TensorId};
 use crate::model::input::DepthRange;
 use crate::model::DcirNet;
+use crate::net_size::{self, NetSizeSource, SizeReduction};
 use crate::ops::prepare_input::prepare_input;
 use crate::ops::resize::resize;
 use crate::ops::texture_io::{self, TextureIo};
 
 /// How to prepare a [`DepthCompleter`].
+///
+/// By default the network runs at the size the model was trained at
+/// ([`DcirNet::default_net_size`], 240×320 for the bundled model) whatever the frame's size, and
+/// the result is resized back to the frame:
+///
+/// ```
+/// # fn main() -> dcirnet::Result<()> {
+/// # let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+/// use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};
+/// let net = DcirNet::open(&dir.join("assets/dcirnet-tiny.safetensors"))?;
+/// assert_eq!(net.default_net_size(), Some((240, 320)));
+/// // A RealSense D435's native 1280×720 frame: the network runs at 240×320.
+/// let completer = DepthCompleter::new(&GpuContext::new()?, &net, &CompleterOptions::new(720, 1280))?;
+/// assert_eq!(completer.net_size(), (240, 320));
+/// assert!(completer.size_reduction().is_none());
+/// // Another size (height, width) is asked for with `net_size`.
+/// let options = CompleterOptions { net_size: Some((480, 640)), ..CompleterOptions::new(720, 1280) };
+/// # let _ = options;
+/// # Ok(()) }
+/// ```
 #[derive(Clone, Debug)]
 pub struct CompleterOptions {
     /// Camera-frame size (height, width): the size of the inputs and of the output.
     pub frame: (usize, usize),
     /// The size the network runs at (height, width); the frame is resampled to it (nearest) and
-    /// the result back (bilinear). `None`: the frame size.
+    /// the result back (bilinear). `None`: the size the model was trained at
+    /// ([`DcirNet::default_net_size`]), else (weights that do not say) the frame's size; a
+    /// default that passes the device's limits is reduced, keeping its aspect
+    /// ([`DepthCompleter::size_reduction`]). A size given here is used as it is, or refused
+    /// with the tensor and limit it passes.
     pub net_size: Option<(usize, usize)>,
     /// Raw depths outside this range are treated as missing.
     pub depth_range: DepthRange,
@@ -36,6 +61,15 @@ impl CompleterOptions {
             depth_range: DepthRange::ANY,
             debug_outputs: false,
             profile: None,
+        }
+    }
+
+    /// Defaults for a frame of `height × width`, with the network run at that size too
+    /// (benchmarks, evaluation protocols).
+    pub fn at_frame_size(height: usize, width: usize) -> Self {
+        CompleterOptions {
+            net_size: Some((height, width)),
+            ..Self::new(height, width)
         }
     }
 }
@@ -159,7 +193,64 @@ pub struct DepthCompleter {
     coarse_out: TensorId,
     debug: Option<[TensorId; 3]>,
     options: CompleterOptions,
+    net_size: (usize, usize),
+    size_reduction: Option<SizeReduction>,
     textures: TextureIo,
+}
+
+/// The graph of one completer at one network size, before it is prepared on the device.
+struct Built {
+    graph: Graph,
+    rgb255: TensorId,
+    depth_in: TensorId,
+    depth_out: TensorId,
+    coarse_out: TensorId,
+    debug: Option<[TensorId; 3]>,
+}
+
+/// The whole inference of `options.frame` frames with the network at `(h, w)`, planned for
+/// bindings of at most `binding_limit` bytes.
+fn build(
+    ctx: &GpuContext,
+    net: &DcirNet,
+    options: &CompleterOptions,
+    (h, w): (usize, usize),
+    binding_limit: u64,
+) -> Result<Built> {
+    let (fh, fw) = options.frame;
+    let mut g = Graph::new(ctx.profile());
+    g.set_binding_limit(binding_limit);
+    g.set_stage("input");
+    let rgb255 = g.input("rgb", &[fh * fw, 3]);
+    let depth_in = g.input("depth_raw", &[fh * fw]);
+    let inputs = prepare_input(
+        &mut g,
+        rgb255,
+        depth_in,
+        (fh, fw),
+        (h, w),
+        options.depth_range,
+    )?;
+    g.reshape(inputs.rgb, &[h, w, 3], Layout::Hwc)?;
+    g.reshape(inputs.depth, &[h, w, 1], Layout::Hwc)?;
+    let t = net.build(&mut g, inputs.rgb, inputs.depth, (h, w))?;
+    g.set_stage("output");
+    let depth_out = resize(&mut g, t.d_ref, (fh, fw), None, "output.depth")?;
+    let coarse_out = resize(&mut g, t.d0, (fh, fw), None, "output.coarse")?;
+    g.mark_output(depth_out);
+    g.mark_output(coarse_out);
+    let debug = options.debug_outputs.then_some([t.alpha, t.beta, t.phi]);
+    for d in debug.iter().flatten() {
+        g.mark_output(*d);
+    }
+    Ok(Built {
+        graph: g,
+        rgb255,
+        depth_in,
+        depth_out,
+        coarse_out,
+        debug,
+    })
 }
 
 impl DepthCompleter {
@@ -169,8 +260,9 @@ impl DepthCompleter {
     }
 
     /// Limits a host device must have: WebGPU's defaults (128 MiB storage bindings, 256 MiB
-    /// buffers, 8 storage buffers per stage). Large frames need larger bindings: a tensor past the
-    /// device's limit is refused with its name when the completer is prepared.
+    /// buffers, 8 storage buffers per stage). Large network sizes need larger bindings: a default
+    /// size past the device's limits is reduced ([`DepthCompleter::size_reduction`]), a size
+    /// asked for is refused with the tensor's name when the completer is prepared.
     pub fn required_limits() -> wgpu::Limits {
         wgpu::Limits::default()
     }
@@ -241,49 +333,48 @@ impl DepthCompleter {
             _ => ctx.clone(),
         };
         let (fh, fw) = options.frame;
-        let (h, w) = options.net_size.unwrap_or(options.frame);
-        if fh == 0 || fw == 0 || h == 0 || w == 0 {
+        let (start, source) =
+            NetSizeSource::choose(options.net_size, net.default_net_size(), options.frame);
+        if fh == 0 || fw == 0 || start.0 == 0 || start.1 == 0 {
             return Err(Error::Shape(format!(
-                "frame {fh}x{fw} or network size {h}x{w} is empty"
+                "frame {fh}x{fw} or network size {}x{} is empty",
+                start.0, start.1
             )));
         }
-        let mut g = Graph::new(ctx.profile());
-        g.set_stage("input");
-        let rgb255 = g.input("rgb", &[fh * fw, 3]);
-        let depth_in = g.input("depth_raw", &[fh * fw]);
-        let inputs = prepare_input(
-            &mut g,
-            rgb255,
-            depth_in,
-            (fh, fw),
-            (h, w),
-            options.depth_range,
-        )?;
-        g.reshape(inputs.rgb, &[h, w, 3], Layout::Hwc)?;
-        g.reshape(inputs.depth, &[h, w, 1], Layout::Hwc)?;
-        let t = net.build(&mut g, inputs.rgb, inputs.depth, (h, w))?;
-        g.set_stage("output");
-        let depth_out = resize(&mut g, t.d_ref, (fh, fw), None, "output.depth")?;
-        let coarse_out = resize(&mut g, t.d0, (fh, fw), None, "output.coarse")?;
-        g.mark_output(depth_out);
-        g.mark_output(coarse_out);
-        let debug = options.debug_outputs.then_some([t.alpha, t.beta, t.phi]);
-        for d in debug.iter().flatten() {
-            g.mark_output(*d);
-        }
-        let graph = PreparedGraph::new(&ctx, &g, "dcirnet")?;
+        let limits = ctx.device().limits();
+        let (built, net_size, size_reduction) = net_size::fit(start, source, |size| {
+            let built = build(&ctx, net, options, size, limits.max_storage_buffer_binding_size)?;
+            check_limits(&built.graph, &limits)?;
+            Ok(built)
+        })?;
+        let graph = PreparedGraph::new(&ctx, &built.graph, "dcirnet")?;
         let textures = TextureIo::new(&ctx, (fw as u32, fh as u32))?;
         Ok(DepthCompleter {
             ctx,
             graph,
-            rgb255,
-            depth_in,
-            depth_out,
-            coarse_out,
-            debug,
+            rgb255: built.rgb255,
+            depth_in: built.depth_in,
+            depth_out: built.depth_out,
+            coarse_out: built.coarse_out,
+            debug: built.debug,
             options: options.clone(),
+            net_size,
+            size_reduction,
             textures,
         })
+    }
+
+    /// The size (height, width) the network runs at: the one asked for in
+    /// [`CompleterOptions::net_size`], else the model's ([`DcirNet::default_net_size`]) or the
+    /// frame's, reduced where the device needed it.
+    pub fn net_size(&self) -> (usize, usize) {
+        self.net_size
+    }
+
+    /// Why the network runs at a smaller size than its default, when it does (the default
+    /// passed a device limit); its `Display` is one line for a log.
+    pub fn size_reduction(&self) -> Option<&SizeReduction> {
+        self.size_reduction.as_ref()
     }
 
     /// The prepared graph (memory plan, pipeline count, nodes for timing).

@@ -22,7 +22,7 @@ pub enum Error {
     #[error("GPU error while {action}: {reason}")]
     Gpu { action: String, reason: String },
     /// A tensor would exceed what the device can bind or allocate.
-    #[error("tensor '{name}' needs {bytes} bytes, over the device's {limit_name} of {limit} bytes; use a smaller input size")]
+    #[error("tensor '{name}' needs {bytes} bytes, over the device's {limit_name} of {limit} bytes; run the network at a smaller size (--size H W; CompleterOptions::net_size in the library)")]
     TensorTooLarge {
         name: String,
         bytes: u64,
@@ -30,7 +30,7 @@ pub enum Error {
         limit: u64,
     },
     /// A dispatch would exceed the device's workgroup-count limit.
-    #[error("kernel '{label}' needs {groups} workgroups in one dimension, over the device's limit of {limit}; use a smaller input size")]
+    #[error("kernel '{label}' needs {groups} workgroups in one dimension, over the device's limit of {limit}; run the network at a smaller size (--size H W; CompleterOptions::net_size in the library)")]
     TooManyWorkgroups {
         label: String,
         groups: u32,

@@ -19,6 +19,7 @@ pub mod eval;
 pub mod graph;
 pub mod io;
 pub mod model;
+pub mod net_size;
 pub mod ops;
 pub mod shader;
 
@@ -26,4 +27,5 @@ pub use completer::{CompleterOptions, Completion, DepthCompleter, FrameInput};
 pub use context::{ContextOptions, GpuContext, KernelProfile};
 pub use error::{Error, Result};
 pub use model::{DcirConfig, DcirNet};
+pub use net_size::{NetSizeSource, SizeReduction};
 pub use wgpu;

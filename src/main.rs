@@ -56,7 +56,10 @@ enum Command {
         /// executable.
         #[arg(long, value_name = "W")]
         weights: Option<PathBuf>,
-        /// Run the network at H W (the result is resized back to the input's size).
+        /// Run the network at H W (the result is resized back to the input's size). Default:
+        /// the size the model was trained at (240 320 for the bundled model; weights that do
+        /// not say: the input's size), made smaller, with a note on stderr, where it passes
+        /// the device's limits.
         #[arg(long, num_args = 2, value_names = ["H", "W"])]
         size: Option<Vec<usize>>,
         /// Units per metre of 16-bit PNG depth: 1000 (RealSense D4xx, TransCG), 4000 (L515).
@@ -80,6 +83,11 @@ enum Command {
         /// Replace existing outputs (a batch otherwise skips frames whose outputs exist).
         #[arg(long)]
         overwrite: bool,
+        /// In a batch, complete only shard K of N (1 ≤ K ≤ N): the frames at positions
+        /// K-1, K-1+N, K-1+2N, ... of the batch in name order. N workers with K = 1..N (a SLURM
+        /// job array, a Kubernetes indexed Job) complete every frame once.
+        #[arg(long, value_name = "K/N")]
+        shard: Option<String>,
     },
     /// Evaluates on a TransCG or DREDS tree by the protocols of architecture §14 (TransCG at
     /// 240x320, DREDS at 224x224) and prints the official and strict tables (RMSE, REL, MAE in
@@ -240,6 +248,7 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
             camera,
             intrinsics,
             overwrite,
+            shard,
         } => {
             let depth_range = match depth_range.as_deref() {
                 Some(&[min, max]) => DepthRange { min, max },
@@ -260,6 +269,10 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
                     intrinsics.as_deref(),
                 )?,
                 overwrite: *overwrite,
+                shard: shard
+                    .as_deref()
+                    .map(cli::shard::Shard::parse)
+                    .transpose()?,
             })?;
             print(&outcome.summary);
             ExitCode::from(if outcome.failed > 0 { 2 } else { 0 })

@@ -3,60 +3,14 @@
 //! and `bench` run the tiny test weights on small frames and the small dataset trees of
 //! `dcirnet::eval::fixtures`, and are checked against the library computing the same.
 
+mod common;
+
+use common::cli::*;
 use dcirnet::io::depth::{write_depth_exr, write_png_u16, DepthMap};
-use dcirnet::io::image::{write_gray_png, write_rgb_png, RgbImage};
+use dcirnet::io::image::write_gray_png;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-use std::sync::LazyLock;
-
-fn dcirnet(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(args)
-        .output()
-        .expect("run dcirnet")
-}
-
-fn compare(a: &Path, b: &Path, extra: &[&str]) -> Output {
-    let mut args: Vec<&std::ffi::OsStr> = vec!["compare".as_ref(), a.as_os_str(), b.as_os_str()];
-    args.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
-    dcirnet(&args)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// Asserts exit code 2 and a single stderr line that contains every `needle`.
-fn assert_one_line_error(o: &Output, needles: &[&str]) {
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "stdout: {}\nstderr: {}",
-        stdout(o),
-        stderr(o)
-    );
-    let err = stderr(o);
-    assert_eq!(err.trim_end().lines().count(), 1, "not one line: {err:?}");
-    assert!(err.starts_with("dcirnet: "), "{err}");
-    for n in needles {
-        assert!(err.contains(n), "{err:?} lacks {n:?}");
-    }
-}
-
-/// The directory's entries, sorted (to check no temporary or partial files are left).
-fn entries(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    v.sort();
-    v
-}
+use std::process::Command;
 
 fn two_maps(dir: &Path, delta: f32) -> (PathBuf, PathBuf) {
     let a = dir.join("a.exr");
@@ -228,78 +182,6 @@ fn help_documents_exit_codes() {
 
 // ---------------------------------------------------------------------------------------------
 // complete, eval, bench (GPU: tiny weights on small frames)
-
-/// The tiny configuration's seeded random weights.
-fn tiny_weights() -> &'static Path {
-    static W: LazyLock<PathBuf> = LazyLock::new(|| {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden/tiny_weights.safetensors")
-    });
-    &W
-}
-
-/// Runs dcirnet with `args` (anything path-like or string-like).
-fn run<S: AsRef<OsStr>>(args: &[S]) -> Output {
-    let args: Vec<&OsStr> = args.iter().map(|a| a.as_ref()).collect();
-    dcirnet(&args)
-}
-
-/// A `w×h` RGB gradient and its 16-bit depth PNG (millimetres, a hole in the middle), as
-/// `rgb` and `depth`; `seed` varies the content.
-fn write_frame(rgb: &Path, depth: &Path, w: u32, h: u32, seed: u32) -> (RgbImage, DepthMap) {
-    let img = RgbImage::new(
-        w,
-        h,
-        (0..w * h)
-            .flat_map(|i| {
-                let (x, y) = (i % w, i / w);
-                [(x * 20 + seed) as u8, (y * 25) as u8, (seed * 40) as u8]
-            })
-            .collect(),
-    )
-    .unwrap();
-    let units: Vec<u16> = (0..w * h)
-        .map(|i| {
-            let (x, y) = (i % w, i / w);
-            let hole = (w / 3..2 * w / 3).contains(&x) && (h / 3..2 * h / 3).contains(&y);
-            if hole {
-                0
-            } else {
-                (600 + 20 * x + 10 * y + 7 * seed) as u16
-            }
-        })
-        .collect();
-    for p in [rgb, depth] {
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-    }
-    write_rgb_png(rgb, &img, &[]).unwrap();
-    write_png_u16(depth, w, h, &units, &[]).unwrap();
-    let metres = units.iter().map(|&u| u as f32 / 1000.0).collect();
-    (img, DepthMap::new(w, h, metres).unwrap())
-}
-
-/// The library's completion of one frame at its own size (what the CLI must write).
-fn complete_in_process(rgb: &RgbImage, raw: &DepthMap) -> Vec<f32> {
-    let ctx = dcirnet::GpuContext::new().unwrap();
-    let net = dcirnet::DcirNet::open(tiny_weights()).unwrap();
-    let opts = dcirnet::CompleterOptions::new(raw.height as usize, raw.width as usize);
-    let c = dcirnet::DepthCompleter::new(&ctx, &net, &opts).unwrap();
-    c.complete(&rgb.data, &raw.metres).unwrap().depth
-}
-
-/// `complete --rgb RGB --depth DEPTH -o OUT --weights <tiny>` (the weights last).
-fn complete_args<'a>(rgb: &'a Path, depth: &'a Path, out: &'a Path) -> Vec<&'a OsStr> {
-    vec![
-        "complete".as_ref(),
-        "--rgb".as_ref(),
-        rgb.as_os_str(),
-        "--depth".as_ref(),
-        depth.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-        "--weights".as_ref(),
-        tiny_weights().as_os_str(),
-    ]
-}
 
 #[test]
 fn complete_one_frame_writes_exr_preview_and_ply() {
@@ -584,7 +466,7 @@ fn sizes_beyond_the_device_limits_are_refused() {
         &[
             "needs",
             "bytes, over the device's",
-            "use a smaller input size",
+            "run the network at a smaller size (--size H W",
         ],
     );
     let w = tiny_weights();
@@ -596,7 +478,7 @@ fn sizes_beyond_the_device_limits_are_refused() {
         "100000".as_ref(),
         "100000".as_ref(),
     ]);
-    assert_one_line_error(&o, &["over the device's", "use a smaller input size"]);
+    assert_one_line_error(&o, &["over the device's", "smaller size (--size H W"]);
 }
 
 /// Tensors by name: shape and values.

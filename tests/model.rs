@@ -119,3 +119,24 @@ fn tiny_model_matches_reference_126x224() {
 fn tiny_model_gpu_profile_matches_reference_126x224() {
     check(KernelProfile::Gpu, 126, 224);
 }
+
+/// The decoder materialises `fpn_bottleneck`'s concatenation only when it fits the binding limit
+/// the graph was given (the device's, from the completer), else it reads the levels one by one.
+#[test]
+fn the_decoder_follows_the_graphs_binding_limit() {
+    use dcirnet::graph::{Graph, Layout, DEFAULT_BINDING_LIMIT};
+    let net = DcirNet::from_store(golden::weights()).unwrap();
+    let per_level = |limit: u64| {
+        let mut g = Graph::new(KernelProfile::Cpu);
+        g.set_binding_limit(limit);
+        let rgb = g.input("rgb", &[240, 320, 3]);
+        let depth = g.input("depth", &[240, 320, 1]);
+        g.reshape(rgb, &[240, 320, 3], Layout::Hwc).unwrap();
+        g.reshape(depth, &[240, 320, 1], Layout::Hwc).unwrap();
+        net.build(&mut g, rgb, depth, (240, 320)).unwrap();
+        g.nodes().iter().any(|n| n.label.contains("fpn_up"))
+    };
+    // The concatenation at 240×320 is 60·80·256·4 = 4.9 MB.
+    assert!(!per_level(DEFAULT_BINDING_LIMIT));
+    assert!(per_level(4 << 20));
+}

@@ -80,3 +80,41 @@ fn a_file_without_dcirnet_metadata_is_refused() {
         .to_string();
     assert!(err.contains("junk.bin"), "{err}");
 }
+
+#[test]
+fn the_training_size_is_read_from_the_metadata() {
+    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors");
+    let net = dcirnet::DcirNet::open(&bundled).unwrap();
+    assert_eq!(net.default_net_size(), Some((240, 320)));
+    // The test weights do not say: the completer's default is then the frame's size.
+    let store = common::golden::weights();
+    assert_eq!(store.net_size().unwrap(), None);
+    let tensors: BTreeMap<String, (Vec<usize>, Vec<f32>)> = store
+        .names()
+        .map(|n| (n.to_string(), store.get_any(n).unwrap()))
+        .collect();
+    let with_size = |size: &str| {
+        let mut meta = BTreeMap::new();
+        meta.insert("format".to_string(), "dcirnet/1".to_string());
+        meta.insert("dcirnet.config".to_string(), DcirConfig::tiny().to_json());
+        meta.insert("dcirnet.net_size".to_string(), size.to_string());
+        WeightStore::from_tensors(&tensors, meta, Path::new("sized.safetensors")).unwrap()
+    };
+    let net = dcirnet::DcirNet::from_store(with_size(r#"{"height":126,"width":224}"#)).unwrap();
+    assert_eq!(net.default_net_size(), Some((126, 224)));
+    for bad in [
+        r#"{"height":0,"width":224}"#,
+        r#"{"height":100000,"width":224}"#,
+        r#"[240,320]"#,
+        r#"{"height":240}"#,
+    ] {
+        let err = dcirnet::DcirNet::from_store(with_size(bad))
+            .err()
+            .unwrap_or_else(|| panic!("{bad} accepted"))
+            .to_string();
+        assert!(
+            err.contains("sized.safetensors") && err.contains("'dcirnet.net_size' metadata"),
+            "{err}"
+        );
+    }
+}

@@ -11,6 +11,8 @@
 //! counted), one with some missing writes only those, unless `--overwrite`. A frame that fails
 //! (unreadable file, mismatched sizes, ...) is reported on stderr as one line naming its file,
 //! leaves no output, and the batch goes on; the command then exits with code 2.
+//!
+//! With `--shard K/N` only shard K's pairs are completed ([`crate::cli::shard`]).
 
 use crate::cli::complete::{check_output_path, complete_frame, CompleteArgs, FrameFiles, Outcome};
 use crate::cli::pairing::{pair_inputs, Pair};
@@ -70,7 +72,15 @@ fn frame_error(files: &FrameFiles, e: &Error) -> String {
 
 /// Runs the batch; see the module docs.
 pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
-    let pairs = pair_inputs(args.rgb, args.depth)?;
+    let mut pairs = pair_inputs(args.rgb, args.depth)?;
+    let all = pairs.len();
+    if let Some(shard) = args.shard {
+        pairs = shard.select(pairs);
+    }
+    let scope = match args.shard {
+        Some(shard) => format!("shard {shard}: {} of {all} frames", pairs.len()),
+        None => format!("{all} frames"),
+    };
     let weights = weights_path(args.weights)?;
     create_dir(args.output, "-o")?;
     if let Some(d) = args.preview {
@@ -110,8 +120,7 @@ pub fn complete_batch(args: &CompleteArgs) -> Result<Outcome> {
     }
     bar.finish_and_clear();
     let summary = format!(
-        "{} frames: {done} completed, {skipped} skipped (outputs exist; --overwrite replaces them), {failed} failed; outputs in {}; the network was prepared {} time(s)",
-        pairs.len(),
+        "{scope}: {done} completed, {skipped} skipped (outputs exist; --overwrite replaces them), {failed} failed; outputs in {}; the network was prepared {} time(s)",
         args.output.display(),
         runner.prepared()
     );

@@ -105,7 +105,7 @@ pub fn bench(args: &BenchArgs) -> Result<String> {
     let ctx = GpuContext::new()?;
     let t_ctx = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::new(h, w))?;
+    let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::at_frame_size(h, w))?;
     let t_prep = t.elapsed().as_secs_f64();
     let (rgb, depth) = synthetic_frame(h, w);
     let t = Instant::now();

@@ -76,6 +76,8 @@ pub struct CompleteArgs<'a> {
     pub camera: Option<CameraSpec>,
     /// Replace existing outputs.
     pub overwrite: bool,
+    /// `--shard K/N`: this worker's part of a batch.
+    pub shard: Option<crate::cli::shard::Shard>,
 }
 
 /// What a `complete` run did: a summary for stdout and how many frames failed.
@@ -161,6 +163,9 @@ pub fn complete(args: &CompleteArgs) -> Result<Outcome> {
         crate::cli::pairing::is_batch_input(args.depth),
     );
     match (rgb_batch, depth_batch) {
+        (false, false) if args.shard.is_some() => Err(Error::Shape(
+            "--shard splits a batch; --rgb and --depth name one frame's files".into(),
+        )),
         (false, false) => complete_one(args),
         (true, true) => crate::cli::batch::complete_batch(args),
         (true, false) => Err(Error::file(

@@ -125,7 +125,7 @@ impl Predictor {
                 let path = weights_path(weights)?;
                 // Samples are already pre-processed (TransCG's window applied), so every
                 // positive depth is a valid input.
-                let runner = FrameRunner::open(&path, None, DepthRange::ANY)?;
+                let runner = FrameRunner::open(&path, None, DepthRange::ANY)?.at_each_frame_size();
                 Predictor::Model(Box::new(runner), path)
             }
         })

@@ -1,5 +1,5 @@
 //! The command line's commands, one file each, and what they share: the default weights
-//! rule, the frame runner, input pairing and the progress bar.
+//! rule, the frame runner, input pairing, batch shards and the progress bar.
 
 pub mod batch;
 pub mod bench;
@@ -8,3 +8,4 @@ pub mod eval;
 pub mod pairing;
 pub mod progress;
 pub mod runner;
+pub mod shard;

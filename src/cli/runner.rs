@@ -1,6 +1,7 @@
 //! [`FrameRunner`]: one model on one GPU context, run on frames whose size may change. One
 //! [`DepthCompleter`] is kept and reused while the frame size stays the same; a frame of
-//! another size prepares a new one (the old one is dropped first).
+//! another size prepares a new one (the old one is dropped first). When a completer runs the
+//! network smaller than its default size (a device limit), that is said once on stderr.
 
 use dcirnet::model::input::DepthRange;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext, Result};
@@ -11,6 +12,7 @@ pub struct FrameRunner {
     ctx: GpuContext,
     net: DcirNet,
     net_size: Option<(usize, usize)>,
+    each_frame_size: bool,
     depth_range: DepthRange,
     current: Option<DepthCompleter>,
     prepared: usize,
@@ -18,8 +20,8 @@ pub struct FrameRunner {
 
 impl FrameRunner {
     /// Opens the weights at `weights` (checked against their configuration) and the GPU
-    /// context. `net_size` is the network size (`None`: each frame's own), `depth_range` the
-    /// raw depths kept valid.
+    /// context. `net_size` is the network size (`None`: the model's default, see
+    /// [`CompleterOptions::net_size`]), `depth_range` the raw depths kept valid.
     pub fn open(
         weights: &Path,
         net_size: Option<(usize, usize)>,
@@ -31,10 +33,18 @@ impl FrameRunner {
             ctx,
             net,
             net_size,
+            each_frame_size: false,
             depth_range,
             current: None,
             prepared: 0,
         })
+    }
+
+    /// Runs the network at each frame's own size instead (evaluation protocols, whose frames are
+    /// already resampled to the protocol's size).
+    pub fn at_each_frame_size(mut self) -> Self {
+        self.each_frame_size = true;
+        self
     }
 
     /// The completer for `height × width` frames: the last one when the size is the same,
@@ -46,10 +56,19 @@ impl FrameRunner {
             .is_some_and(|c| c.options().frame == (height, width));
         if !reuse {
             self.current = None;
-            let mut options = CompleterOptions::new(height, width);
-            options.net_size = self.net_size;
+            let mut options = match self.each_frame_size {
+                true => CompleterOptions::at_frame_size(height, width),
+                false => CompleterOptions {
+                    net_size: self.net_size,
+                    ..CompleterOptions::new(height, width)
+                },
+            };
             options.depth_range = self.depth_range;
-            self.current = Some(DepthCompleter::new(&self.ctx, &self.net, &options)?);
+            let completer = DepthCompleter::new(&self.ctx, &self.net, &options)?;
+            if let Some(r) = completer.size_reduction() {
+                eprintln!("dcirnet: {r}");
+            }
+            self.current = Some(completer);
             self.prepared += 1;
         }
         Ok(self.current.as_ref().expect("just prepared"))
@@ -72,8 +91,8 @@ impl FrameRunner {
         self.prepared
     }
 
-    /// The network size, `None` for each frame's own.
+    /// The network size (height, width) of the last frame, `None` before the first.
     pub fn net_size(&self) -> Option<(usize, usize)> {
-        self.net_size
+        self.current.as_ref().map(DepthCompleter::net_size)
     }
 }

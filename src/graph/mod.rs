@@ -14,7 +14,7 @@ pub mod timing;
 
 pub use dispatch::{grid, groups, Binding, Dispatch};
 pub use plan::{MemoryPlan, MemoryReport};
-pub use prepared::PreparedGraph;
+pub use prepared::{check_limits, PreparedGraph};
 pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
 
 use crate::context::{BindingKind, KernelProfile};
@@ -52,7 +52,12 @@ pub struct Graph {
     tensors: Vec<TensorInfo>,
     nodes: Vec<Node>,
     stage: String,
+    binding_limit: u64,
 }
+
+/// WebGPU's default `max_storage_buffer_binding_size` (128 MiB, lavapipe's too): the binding
+/// limit a [`Graph`] plans for until it is told the device's.
+pub const DEFAULT_BINDING_LIMIT: u64 = 128 << 20;
 
 impl Graph {
     /// An empty graph whose ops will use kernels of `profile`.
@@ -62,7 +67,20 @@ impl Graph {
             tensors: Vec::new(),
             nodes: Vec::new(),
             stage: String::new(),
+            binding_limit: DEFAULT_BINDING_LIMIT,
         }
+    }
+
+    /// Plans for a device that binds at most `bytes` per storage buffer (its
+    /// `max_storage_buffer_binding_size`): ops that can trade memory for speed, such as the
+    /// decoder's concatenation, choose by it.
+    pub fn set_binding_limit(&mut self, bytes: u64) {
+        self.binding_limit = bytes;
+    }
+
+    /// The largest storage binding the graph plans for ([`DEFAULT_BINDING_LIMIT`] unless set).
+    pub fn binding_limit(&self) -> u64 {
+        self.binding_limit
     }
 
     /// The kernel profile ops should build for.

@@ -63,46 +63,54 @@ fn gpu_err(action: &str) -> impl Fn(wgpu::Error) -> Error + '_ {
     }
 }
 
+/// Checks `graph` against a device's `limits` before anything is allocated: every tensor within
+/// `max_storage_buffer_binding_size`, every dispatch within `max_compute_workgroups_per_dimension`.
+/// The error names the tensor or kernel and the limit.
+pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
+    let max_binding = limits.max_storage_buffer_binding_size;
+    for t in graph.tensors() {
+        let bytes = padded(t.bytes());
+        if t.is_empty() {
+            return Err(Error::Tensor {
+                name: t.name.clone(),
+                reason: format!("has an empty shape {:?}", t.shape),
+            });
+        }
+        if bytes > max_binding {
+            return Err(Error::TensorTooLarge {
+                name: t.name.clone(),
+                bytes,
+                limit_name: "max_storage_buffer_binding_size",
+                limit: max_binding,
+            });
+        }
+    }
+    let max_groups = limits.max_compute_workgroups_per_dimension;
+    for node in graph.nodes() {
+        for d in &node.dispatches {
+            if let Some(&g) = d.workgroups.iter().find(|&&g| g > max_groups) {
+                return Err(Error::TooManyWorkgroups {
+                    label: node.label.clone(),
+                    groups: g,
+                    limit: max_groups,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 impl PreparedGraph {
     /// Plans memory, uploads weights and builds pipelines and bind groups for `graph` on `ctx`.
     /// Fails with a clear error (never a panic) when a tensor or dispatch passes a device limit.
     pub fn new(ctx: &GpuContext, graph: &Graph, label: &str) -> Result<Self> {
         let device = ctx.device();
         let limits = device.limits();
+        check_limits(graph, &limits)?;
         let order = graph.topological_order()?;
         let plan = MemoryPlan::new(graph, &order);
         let tensors = graph.tensors();
-
         let max_binding = limits.max_storage_buffer_binding_size;
-        for t in tensors {
-            let bytes = padded(t.bytes());
-            if t.is_empty() {
-                return Err(Error::Tensor {
-                    name: t.name.clone(),
-                    reason: format!("has an empty shape {:?}", t.shape),
-                });
-            }
-            if bytes > max_binding {
-                return Err(Error::TensorTooLarge {
-                    name: t.name.clone(),
-                    bytes,
-                    limit_name: "max_storage_buffer_binding_size",
-                    limit: max_binding,
-                });
-            }
-        }
-        let max_groups = limits.max_compute_workgroups_per_dimension;
-        for node in graph.nodes() {
-            for d in &node.dispatches {
-                if let Some(&g) = d.workgroups.iter().find(|&&g| g > max_groups) {
-                    return Err(Error::TooManyWorkgroups {
-                        label: node.label.clone(),
-                        groups: g,
-                        limit: max_groups,
-                    });
-                }
-            }
-        }
 
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);

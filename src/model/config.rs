@@ -8,6 +8,11 @@ use serde::{Deserialize, Serialize};
 pub const FORMAT: &str = "dcirnet/1";
 /// The metadata key holding the configuration JSON.
 pub const CONFIG_KEY: &str = "dcirnet.config";
+/// The metadata key holding the size the model was trained at, which it runs at unless told
+/// otherwise: JSON `{"height":H,"width":W}` (optional; README: weights format).
+pub const NET_SIZE_KEY: &str = "dcirnet.net_size";
+/// The largest side a weights file may claim in `dcirnet.net_size`.
+pub const MAX_NET_SIDE: usize = 8192;
 
 /// How the fusion module turns its one-channel weight maps into gates (§15 D7).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -24,6 +24,7 @@ use std::sync::Arc;
 pub struct DcirNet {
     store: Arc<WeightStore>,
     cfg: DcirConfig,
+    default_net_size: Option<(usize, usize)>,
 }
 
 /// The tensors of one forward pass at the network size (all channels-last).
@@ -64,10 +65,21 @@ impl DcirNet {
     pub fn with_config(store: WeightStore, cfg: DcirConfig) -> Result<Self> {
         cfg.validate()?;
         store.check(&schema::model(&cfg), &schema::is_ignored_buffer)?;
+        let default_net_size = store.net_size()?;
         Ok(DcirNet {
             store: Arc::new(store),
             cfg,
+            default_net_size,
         })
+    }
+
+    /// The size (height, width) the model was trained at, from its weights' `dcirnet.net_size`
+    /// metadata: what a [`crate::DepthCompleter`] runs it at when
+    /// [`crate::CompleterOptions::net_size`] is `None` (frames are resampled to it and the
+    /// result back). `None` for weights that do not say: the completer then runs at the frame's
+    /// size. The bundled model says 240×320.
+    pub fn default_net_size(&self) -> Option<(usize, usize)> {
+        self.default_net_size
     }
 
     /// The configuration.

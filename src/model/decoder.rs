@@ -16,14 +16,11 @@ use crate::ops::resize;
 
 const PREFIX: &str = "decode_head_depth_restoration";
 
-/// The largest tensor the engine plans to bind (WebGPU's default `max_storage_buffer_binding_size`,
-/// lavapipe's too).
-pub const BINDING_LIMIT: u64 = 128 << 20;
-
 /// How `fpn_bottleneck` reads `cat[O0, up(O1), up(O2), up(O3)]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum CatMode {
-    /// [`CatMode::Materialise`] when the concatenation fits [`BINDING_LIMIT`], else
+    /// [`CatMode::Materialise`] when the concatenation fits the graph's binding limit
+    /// ([`Graph::binding_limit`], the device's), else
     /// [`CatMode::PerLevel`] (both measured faster on lavapipe than [`CatMode::Fused`]).
     #[default]
     Auto,
@@ -174,7 +171,7 @@ pub fn decoder(
     };
     let cat_bytes = (sizes[0].0 * sizes[0].1 * n * ch * 4) as u64;
     let mode = match cat_mode {
-        CatMode::Auto if cat_bytes > BINDING_LIMIT => CatMode::PerLevel,
+        CatMode::Auto if cat_bytes > g.binding_limit() => CatMode::PerLevel,
         CatMode::Auto => CatMode::Materialise,
         m => m,
     };

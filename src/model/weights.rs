@@ -3,7 +3,7 @@
 //! Float tensors may be stored as f32, f16 or bf16; all are returned as f32. Every lookup checks
 //! the shape, and [`WeightStore::check`] lists everything missing, unexpected or mis-shaped at once.
 
-use super::config::{DcirConfig, CONFIG_KEY, FORMAT};
+use super::config::{DcirConfig, CONFIG_KEY, FORMAT, MAX_NET_SIDE, NET_SIZE_KEY};
 use crate::error::{Error, Result};
 use safetensors::{Dtype, SafeTensors};
 use std::collections::BTreeMap;
@@ -143,6 +143,35 @@ impl WeightStore {
             .get(CONFIG_KEY)
             .ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata")))?;
         DcirConfig::from_json(json).map_err(|e| err(e.to_string()))
+    }
+
+    /// The size (height, width) the model was trained at, from the metadata (`dcirnet.net_size`);
+    /// `None` when the file does not say.
+    pub fn net_size(&self) -> Result<Option<(usize, usize)>> {
+        #[derive(serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Size {
+            height: usize,
+            width: usize,
+        }
+        let Some(text) = self.metadata.get(NET_SIZE_KEY) else {
+            return Ok(None);
+        };
+        let err = |reason: String| Error::File {
+            path: self.origin.clone(),
+            reason: format!("'{NET_SIZE_KEY}' metadata {text:?}: {reason}"),
+        };
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| err(e.to_string()))?;
+        if !value.is_object() {
+            return Err(err(r#"expected {"height":H,"width":W}"#.into()));
+        }
+        let s: Size = serde::Deserialize::deserialize(value).map_err(|e| err(e.to_string()))?;
+        let side = 1..=MAX_NET_SIDE;
+        if !side.contains(&s.height) || !side.contains(&s.width) {
+            return Err(err(format!("sides must be 1..={MAX_NET_SIDE}")));
+        }
+        Ok(Some((s.height, s.width)))
     }
 
     /// A metadata value of the file.

@@ -3,6 +3,8 @@
 //! random data, and the error metric.
 #![allow(dead_code)]
 
+pub mod cli;
+
 use dcirnet::{GpuContext, KernelProfile};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};

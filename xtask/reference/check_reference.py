@@ -502,6 +502,11 @@ def check_export():
         sd2 = m2.state_dict()
         ok = all(torch.equal(sd2[k], v.to(sd2[k].dtype)) for k, v in written.items())
         check(ok and cfg2 == cfg, "load_dcirnet_safetensors returns the f16-rounded weights upcast")
+        check("dcirnet.net_size" not in meta, "no dcirnet.net_size unless the training size is given")
+        save_dcirnet_safetensors(m, cfg, p, net_size=(240, 320))
+        with safe_open(p, framework="pt") as f:
+            size = f.metadata().get("dcirnet.net_size")
+        check(size == '{"height":240,"width":320}', f"dcirnet.net_size written: {size}")
     # official-format Swin dict (keys layers.{i}.downsample, plus attn_mask/norm/head) into both branches
     import timm
     tm = timm.create_model("swin_tiny_patch4_window7_224", pretrained=False)

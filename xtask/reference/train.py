@@ -112,7 +112,9 @@ def masked_rmse(model, data, n):
 
 def export(model, cfg, out: Path, extra):
     tmp = out.with_name(out.name + ".tmp")
-    save_dcirnet_safetensors(model, cfg, str(tmp), dtype="f16", extra_metadata=extra)
+    # The crops are at the protocol frames' scale: the engine runs the model at that frame size.
+    save_dcirnet_safetensors(model, cfg, str(tmp), dtype="f16", extra_metadata=extra,
+                             net_size=(FRAME_H, FRAME_W))
     os.replace(tmp, out)
 
 

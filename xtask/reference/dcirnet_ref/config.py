@@ -2,6 +2,8 @@
 
 The JSON form is the one stored in safetensors metadata under the key ``dcirnet.config``
 (next to ``format`` = ``dcirnet/1``).  Key order and spelling are part of the format.
+``dcirnet.net_size`` (optional) holds the size the model was trained at, which the engine runs
+it at by default: ``{"height":H,"width":W}`` (``net_size_json``).
 """
 from __future__ import annotations
 
@@ -11,6 +13,15 @@ from typing import List
 
 FORMAT = "dcirnet/1"
 CONFIG_KEY = "dcirnet.config"
+NET_SIZE_KEY = "dcirnet.net_size"
+MAX_NET_SIDE = 8192  # the engine refuses larger sides (src/model/config.rs)
+
+
+def net_size_json(height: int, width: int) -> str:
+    """The ``dcirnet.net_size`` metadata value of a model trained at ``height x width``."""
+    if not (1 <= height <= MAX_NET_SIDE and 1 <= width <= MAX_NET_SIDE):
+        raise ValueError(f"net size {height}x{width}: sides must be 1..{MAX_NET_SIDE}")
+    return json.dumps({"height": int(height), "width": int(width)}, separators=(",", ":"))
 
 FUSION_GATES = ("sigmoid", "softmax")
 FUSION_MODES = ("concat", "sum")

@@ -1,13 +1,15 @@
 """Export DCIRNet weights to safetensors, and load Swin backbone checkpoints (architecture.md §4.7).
 
 File format `dcirnet/1`: every state-dict entry is a tensor under its PyTorch name (§9/§11);
-metadata holds `format` = "dcirnet/1" and `dcirnet.config` = DcirConfig.to_json().
+metadata holds `format` = "dcirnet/1" and `dcirnet.config` = DcirConfig.to_json(), and, when the
+training size is known (`net_size`, `--net-size H W`), `dcirnet.net_size` = {"height":H,"width":W}:
+the size the engine runs the model at by default.
 Float tensors are stored as float32 (default) or float16 (`--dtype f16`); int64 buffers
 (`relative_position_index`, `num_batches_tracked`) stay int64.
 
 CLI:
     python -m dcirnet_ref.export --config tiny --out tiny.safetensors [--seed 0]
-    python -m dcirnet_ref.export --config paper --checkpoint trained.pth --out paper.safetensors --dtype f16
+    python -m dcirnet_ref.export --config paper --checkpoint trained.pth --out paper.safetensors --dtype f16 --net-size 240 320
     python -m dcirnet_ref.export --config paper --backbone swin_tiny_patch4_window7_224.pth --out init.safetensors
 (run from xtask/reference, or with xtask/reference on PYTHONPATH)
 """
@@ -21,7 +23,7 @@ from typing import Dict, Iterable, Mapping, Optional, Tuple
 
 import torch
 
-from .config import CONFIG_KEY, FORMAT, DcirConfig
+from .config import CONFIG_KEY, FORMAT, NET_SIZE_KEY, DcirConfig, net_size_json
 from .model import DcirNet
 
 _DTYPES = {"f32": torch.float32, "f16": torch.float16}
@@ -78,12 +80,16 @@ def save_safetensors(tensors: Mapping[str, torch.Tensor], path: str,
 
 def save_dcirnet_safetensors(model_or_state: "DcirNet | Mapping[str, torch.Tensor]", cfg: DcirConfig,
                              path: str, dtype: str = "f32",
-                             extra_metadata: Optional[Dict[str, str]] = None) -> Dict[str, torch.Tensor]:
-    """Writes `path`; returns the tensors as written (e.g. f16-rounded)."""
+                             extra_metadata: Optional[Dict[str, str]] = None,
+                             net_size: Optional[Tuple[int, int]] = None) -> Dict[str, torch.Tensor]:
+    """Writes `path`; returns the tensors as written (e.g. f16-rounded). `net_size` (height,
+    width) is the size the model was trained at, stored as `dcirnet.net_size`."""
     sd = model_or_state.state_dict() if isinstance(model_or_state, torch.nn.Module) else model_or_state
     _check_names(sd, cfg)
     tensors = tensors_for_export(sd, dtype)
     meta = {"format": FORMAT, CONFIG_KEY: cfg.to_json()}
+    if net_size is not None:
+        meta[NET_SIZE_KEY] = net_size_json(*net_size)
     if extra_metadata:
         meta.update(extra_metadata)
     save_safetensors(tensors, path, meta)
@@ -225,6 +231,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="seed of the random init (no --checkpoint)")
     ap.add_argument("--dtype", choices=sorted(_DTYPES), default="f32")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--net-size", type=int, nargs=2, metavar=("H", "W"),
+                    help="the size the model was trained at (dcirnet.net_size: the engine's default)")
     args = ap.parse_args(argv)
 
     if args.config in ("paper", "tiny", "micro"):
@@ -239,7 +247,8 @@ def main(argv=None) -> int:
         model.load_state_dict(sd, strict=True)
     if args.backbone:
         load_backbone_weights(model, load_checkpoint(args.backbone))
-    save_dcirnet_safetensors(model, cfg, args.out, args.dtype)
+    save_dcirnet_safetensors(model, cfg, args.out, args.dtype,
+                             net_size=tuple(args.net_size) if args.net_size else None)
     n = sum(p.numel() for p in model.parameters())
     print(f"wrote {args.out}: {len(model.state_dict())} tensors, {n} parameters, dtype {args.dtype}")
     print(f"{CONFIG_KEY} = {cfg.to_json()}")
