@@ -343,7 +343,13 @@ impl DepthCompleter {
         }
         let limits = ctx.device().limits();
         let (built, net_size, size_reduction) = net_size::fit(start, source, |size| {
-            let built = build(&ctx, net, options, size, limits.max_storage_buffer_binding_size)?;
+            let built = build(
+                &ctx,
+                net,
+                options,
+                size,
+                limits.max_storage_buffer_binding_size,
+            )?;
             check_limits(&built.graph, &limits)?;
             Ok(built)
         })?;

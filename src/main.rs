@@ -269,10 +269,7 @@ fn run(command: &Command) -> dcirnet::Result<ExitCode> {
                     intrinsics.as_deref(),
                 )?,
                 overwrite: *overwrite,
-                shard: shard
-                    .as_deref()
-                    .map(cli::shard::Shard::parse)
-                    .transpose()?,
+                shard: shard.as_deref().map(cli::shard::Shard::parse).transpose()?,
             })?;
             print(&outcome.summary);
             ExitCode::from(if outcome.failed > 0 { 2 } else { 0 })

@@ -173,14 +173,31 @@ mod tests {
             fit((720, 1280), NetSizeSource::Frame, |s| build(s, 320, limit)).unwrap();
         assert_eq!(got, size);
         assert!(320 * (size.0 * size.1) as u64 <= limit, "{size:?}");
-        assert!(size.0 >= 600, "reduced more than needed: {size:?}");
+        // The largest height that fits is 720 / sqrt(294912000 / limit) = 485.7.
+        let largest = 720.0 / (294_912_000.0 / limit as f64).sqrt();
+        assert!(
+            size.0 as f64 >= 0.95 * largest,
+            "reduced more than needed: {size:?}"
+        );
         let aspect = |s: (usize, usize)| s.1 as f64 / s.0 as f64;
-        assert!((aspect(size) - aspect((720, 1280))).abs() < 0.01, "{size:?}");
+        assert!(
+            (aspect(size) - aspect((720, 1280))).abs() < 0.01,
+            "{size:?}"
+        );
         let r = reduction.expect("a reduction");
-        assert_eq!((r.from, r.to, r.source), ((720, 1280), size, NetSizeSource::Frame));
+        assert_eq!(
+            (r.from, r.to, r.source),
+            ((720, 1280), size, NetSizeSource::Frame)
+        );
         let line = r.to_string();
-        assert!(line.contains("instead of 720x1280 (the frame's size)"), "{line}");
-        assert!(line.contains("tensor 'feature' needs 294912000 bytes"), "{line}");
+        assert!(
+            line.contains("instead of 720x1280 (the frame's size)"),
+            "{line}"
+        );
+        assert!(
+            line.contains("tensor 'feature' needs 294912000 bytes"),
+            "{line}"
+        );
         assert!(line.contains("--size H W"), "{line}");
     }
 

@@ -158,8 +158,14 @@ fn weights_without_a_training_size_run_a_frame_too_large_for_the_device_smaller(
     let (nw, nh) = at.split_once('x').unwrap();
     let (nw, nh): (usize, usize) = (nw.parse().unwrap(), nh.parse().unwrap());
     assert!(nw < 1280 && nh < 720 && nw >= 640, "{said}");
-    assert!((nw as f64 / nh as f64 - 1280.0 / 720.0).abs() < 0.01, "{said}");
-    assert!(note.contains(&format!("running the network at {nh}x{nw} (H×W) instead")), "{note}");
+    assert!(
+        (nw as f64 / nh as f64 - 1280.0 / 720.0).abs() < 0.01,
+        "{said}"
+    );
+    assert!(
+        note.contains(&format!("running the network at {nh}x{nw} (H×W) instead")),
+        "{note}"
+    );
     let got = read_depth(&out).unwrap();
     assert_eq!((got.width, got.height), (1280, 720));
     assert!(got.metres.iter().all(|d| d.is_finite()));
@@ -203,7 +209,11 @@ fn shards_1_to_n_complete_every_frame_of_a_batch_exactly_once() {
             stdout(&o)
         );
         let now = entries(&out);
-        let new: Vec<String> = now.iter().filter(|e| !written.contains(e)).cloned().collect();
+        let new: Vec<String> = now
+            .iter()
+            .filter(|e| !written.contains(e))
+            .cloned()
+            .collect();
         assert_eq!(new, mine, "shard {shard} wrote other frames");
         written = now;
     }

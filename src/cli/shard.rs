@@ -22,7 +22,11 @@ impl Shard {
             ))
         };
         let (k, n) = text.split_once('/').ok_or_else(|| bad("no '/'"))?;
-        let number = |s: &str| s.trim().parse::<usize>().map_err(|_| bad("not two whole numbers"));
+        let number = |s: &str| {
+            s.trim()
+                .parse::<usize>()
+                .map_err(|_| bad("not two whole numbers"))
+        };
         let (index, count) = (number(k)?, number(n)?);
         if count == 0 {
             return Err(bad("N must be at least 1"));
@@ -73,7 +77,10 @@ mod tests {
                         seen[i] += 1;
                     }
                 }
-                assert!(seen.iter().all(|&n| n == 1), "{count} shards of {len}: {seen:?}");
+                assert!(
+                    seen.iter().all(|&n| n == 1),
+                    "{count} shards of {len}: {seen:?}"
+                );
             }
         }
         let second_of_three = Shard::parse("2/3").unwrap().select((0..8).collect());
@@ -82,8 +89,12 @@ mod tests {
 
     #[test]
     fn bad_values_are_refused_with_the_expected_form() {
-        for bad in ["0/0", "3/2", "0/4", "x", "1/x", "1/", "/2", "-1/2", "1/2/3", ""] {
-            let e = Shard::parse(bad).err().unwrap_or_else(|| panic!("{bad} accepted"));
+        for bad in [
+            "0/0", "3/2", "0/4", "x", "1/x", "1/", "/2", "-1/2", "1/2/3", "",
+        ] {
+            let e = Shard::parse(bad)
+                .err()
+                .unwrap_or_else(|| panic!("{bad} accepted"));
             let msg = e.to_string();
             assert!(
                 msg.contains(&format!("--shard {bad:?}")) && msg.contains("1 ≤ K ≤ N"),

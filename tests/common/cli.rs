@@ -127,4 +127,3 @@ pub fn complete_args<'a>(rgb: &'a Path, depth: &'a Path, out: &'a Path) -> Vec<&
         tiny_weights().as_os_str(),
     ]
 }
-

@@ -66,7 +66,8 @@ fn bench_engine(
 ) -> Result<EngineRow, String> {
     let e = |e: dcirnet::Error| e.to_string();
     let t = Instant::now();
-    let completer = DepthCompleter::new(ctx, net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
+    let completer =
+        DepthCompleter::new(ctx, net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
     let build_s = t.elapsed().as_secs_f64();
     let (rgb, depth) = frame(h, w, 7);
     let t = Instant::now();
@@ -151,7 +152,8 @@ pub fn cold_start_child(args: &[String]) -> Result<(), String> {
     let net = DcirNet::open(Path::new(weights)).map_err(e)?;
     let open_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let completer = DepthCompleter::new(&ctx, &net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
+    let completer =
+        DepthCompleter::new(&ctx, &net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
     let build_s = t.elapsed().as_secs_f64();
     let (rgb, depth) = frame(h, w, 7);
     let t = Instant::now();
