@@ -207,9 +207,8 @@ mod tests {
         let (_, size, reduction) =
             fit((240, 320), NetSizeSource::Model, |s| build(s, 320, limit)).unwrap();
         assert_eq!((size, reduction), ((240, 320), None));
-        let err = fit((720, 1280), NetSizeSource::Asked, |s| build(s, 320, limit))
-            .err()
-            .expect("refused");
+        let err =
+            fit((720, 1280), NetSizeSource::Asked, |s| build(s, 320, limit)).expect_err("refused");
         assert!(err.to_string().contains("--size H W"), "{err}");
     }
 
@@ -219,8 +218,7 @@ mod tests {
         let err = fit((720, 1280), NetSizeSource::Frame, |_| {
             build((1 << 20, 1 << 20), 1, 1 << 27)
         })
-        .err()
-        .expect("refused");
+        .expect_err("refused");
         assert!(matches!(err, Error::TensorTooLarge { .. }), "{err}");
     }
 }
