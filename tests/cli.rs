@@ -10,13 +10,7 @@ use dcirnet::io::depth::{write_depth_exr, write_png_u16, DepthMap};
 use dcirnet::io::image::write_gray_png;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn compare(a: &Path, b: &Path, extra: &[&str]) -> Output {
-    let mut args: Vec<&std::ffi::OsStr> = vec!["compare".as_ref(), a.as_os_str(), b.as_os_str()];
-    args.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
-    dcirnet(&args)
-}
+use std::process::Command;
 
 fn two_maps(dir: &Path, delta: f32) -> (PathBuf, PathBuf) {
     let a = dir.join("a.exr");
@@ -449,7 +443,7 @@ fn sizes_beyond_the_device_limits_are_refused() {
         &[
             "needs",
             "bytes, over the device's",
-            "use a smaller input size",
+            "run the network at a smaller size (--size H W",
         ],
     );
     let w = tiny_weights();
@@ -461,7 +455,7 @@ fn sizes_beyond_the_device_limits_are_refused() {
         "100000".as_ref(),
         "100000".as_ref(),
     ]);
-    assert_one_line_error(&o, &["over the device's", "use a smaller input size"]);
+    assert_one_line_error(&o, &["over the device's", "smaller size (--size H W"]);
 }
 
 #[test]

@@ -1,5 +1,5 @@
 //! The command line's commands, one file each, and what they share: the default weights
-//! rule, the frame runner, input pairing, the output rule and the progress bar.
+//! rule, the frame runner, input pairing, the output rule, batch shards and the progress bar.
 
 pub mod batch;
 pub mod bench;
@@ -10,3 +10,4 @@ pub mod pairing;
 pub mod progress;
 pub mod runner;
 pub mod serve;
+pub mod shard;

@@ -26,6 +26,7 @@ pub struct DcirNet {
     store: Arc<WeightStore>,
     cfg: DcirConfig,
     warnings: Vec<Warning>,
+    default_net_size: Option<(usize, usize)>,
 }
 
 /// The tensors of one forward pass at the network size (all channels-last).
@@ -72,10 +73,12 @@ impl DcirNet {
         let expected = schema::model(&cfg);
         store.check(&expected, &schema::is_ignored_buffer)?;
         let warnings = scan_weights(&store, expected.keys())?;
+        let default_net_size = store.net_size()?;
         Ok(DcirNet {
             store: Arc::new(store),
             cfg,
             warnings,
+            default_net_size,
         })
     }
 
@@ -83,6 +86,15 @@ impl DcirNet {
     /// empty for a sound weights file.
     pub fn warnings(&self) -> &[Warning] {
         &self.warnings
+    }
+
+    /// The size (height, width) the model was trained at, from its weights' `dcirnet.net_size`
+    /// metadata: what a [`crate::DepthCompleter`] runs it at when
+    /// [`crate::CompleterOptions::net_size`] is `None` (frames are resampled to it and the
+    /// result back). `None` for weights that do not say: the completer then runs at the frame's
+    /// size. The bundled model says 240×320.
+    pub fn default_net_size(&self) -> Option<(usize, usize)> {
+        self.default_net_size
     }
 
     /// The configuration.

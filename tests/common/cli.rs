@@ -1,5 +1,5 @@
-//! Running the `dcirnet` binary from tests: its output, the one-line error check, and the
-//! frames and weights files the command-line tests write.
+//! Helpers of the command-line tests (`tests/cli*.rs`): running the `dcirnet` binary, its
+//! output, the one-line error check, and the frames and weights files the tests write.
 
 use dcirnet::io::depth::{write_png_u16, DepthMap};
 use dcirnet::io::image::{write_rgb_png, RgbImage};
@@ -20,6 +20,12 @@ pub fn dcirnet(args: &[&std::ffi::OsStr]) -> Output {
         .env("DCIRNET_COMPILE_NOTICE_SECS", "off")
         .output()
         .expect("run dcirnet")
+}
+
+pub fn compare(a: &Path, b: &Path, extra: &[&str]) -> Output {
+    let mut args: Vec<&std::ffi::OsStr> = vec!["compare".as_ref(), a.as_os_str(), b.as_os_str()];
+    args.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
+    dcirnet(&args)
 }
 
 pub fn stderr(o: &Output) -> String {
