@@ -84,8 +84,9 @@ fn memory_plan_reuses_buffers_and_reports_peak() {
     assert!(m.intermediate_peak < m.intermediate_no_reuse, "{m:?}");
     // ln and fc1 are live together; after that everything fits in their two slots.
     assert_eq!(m.slots, 3, "{m:?}");
-    // layernorm, GEMM with bias+GELU, GEMM with bias+residual, add.
-    assert_eq!(p.pipeline_count(), 4);
+    // layernorm, one GEMM body for both epilogues (bias+GELU, bias+residual: chosen by the
+    // parameters), add.
+    assert_eq!(p.pipeline_count(), 3);
 }
 
 #[test]
