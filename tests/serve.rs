@@ -211,8 +211,9 @@ fn the_depth_equals_the_command_lines_bit_for_bit_in_every_format() {
     assert_eq!(png.header("content-type"), Some("image/png"));
     let png = depth_of(&png.body, "png");
     for (p, c) in png.metres.iter().zip(&cli.metres) {
+        // As the CLI's PNG writer quantises: round(metres · units) in f64.
         let want = if c.is_finite() && *c > 0.0 {
-            (c * 1000.0).round().min(65535.0) / 1000.0
+            ((f64::from(*c) * 1000.0).round().min(65535.0) as f32) / 1000.0
         } else {
             0.0
         };
@@ -364,7 +365,7 @@ fn every_bad_request_gets_a_4xx_with_the_command_lines_message_and_the_server_go
         ),
         (
             sample_form().text("depth_scale", "-3"),
-            "depth scale must be a positive number",
+            "depth scale: must be a positive number",
         ),
         (
             sample_form().text("depth_scale", "lots"),
