@@ -14,14 +14,7 @@ fn a_first_run_says_that_kernels_compile_once_with_progress() {
     write_frame(&rgb, &depth, 12, 10, 1);
     let out = dir.path().join("out.exr");
     let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(["complete", "--rgb"])
-        .arg(&rgb)
-        .arg("--depth")
-        .arg(&depth)
-        .arg("--weights")
-        .arg(tiny_weights())
-        .arg("-o")
-        .arg(&out)
+        .args(complete_args(&rgb, &depth, &out))
         .env("DCIRNET_COMPILE_NOTICE_SECS", "0")
         .output()
         .unwrap();
@@ -60,25 +53,15 @@ fn a_warm_run_says_nothing_about_compiling() {
     let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
     write_frame(&rgb, &depth, 12, 10, 2);
     let out = dir.path().join("out.exr");
-    let args = [
-        "complete".as_ref(),
-        "--rgb".as_ref(),
-        rgb.as_os_str(),
-        "--depth".as_ref(),
-        depth.as_os_str(),
-        "--weights".as_ref(),
-        tiny_weights().as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-    ];
+    let args = complete_args(&rgb, &depth, &out);
     // Twice: the first run may compile (then the second finds the driver's cache warm).
     let _ = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(args)
+        .args(&args)
         .output()
         .unwrap();
     std::fs::remove_file(&out).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(args)
+        .args(&args)
         .output()
         .unwrap();
     let err = stderr(&o);

@@ -53,17 +53,7 @@ fn upscaled_sample(dir: &Path, w: u32, h: u32) -> (PathBuf, PathBuf) {
 
 /// `complete` of `rgb` and `depth` with `weights` into `out` (plus `extra`); asserts success.
 fn complete_ok(rgb: &Path, depth: &Path, out: &Path, weights: &Path, extra: &[&str]) -> String {
-    let mut args: Vec<&OsStr> = vec![
-        "complete".as_ref(),
-        "--rgb".as_ref(),
-        rgb.as_os_str(),
-        "--depth".as_ref(),
-        depth.as_os_str(),
-        "-o".as_ref(),
-        out.as_os_str(),
-        "--weights".as_ref(),
-        weights.as_os_str(),
-    ];
+    let mut args = complete_args_with(rgb, depth, out, weights);
     args.extend(extra.iter().map(OsStr::new));
     let o = run(&args);
     assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));

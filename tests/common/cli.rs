@@ -122,6 +122,16 @@ pub fn complete_in_process(rgb: &RgbImage, raw: &DepthMap) -> Vec<f32> {
 
 /// `complete --rgb RGB --depth DEPTH -o OUT --weights <tiny>` (the weights last).
 pub fn complete_args<'a>(rgb: &'a Path, depth: &'a Path, out: &'a Path) -> Vec<&'a OsStr> {
+    complete_args_with(rgb, depth, out, tiny_weights())
+}
+
+/// `complete --rgb RGB --depth DEPTH -o OUT --weights WEIGHTS` (the weights last).
+pub fn complete_args_with<'a>(
+    rgb: &'a Path,
+    depth: &'a Path,
+    out: &'a Path,
+    weights: &'a Path,
+) -> Vec<&'a OsStr> {
     vec![
         "complete".as_ref(),
         "--rgb".as_ref(),
@@ -131,7 +141,7 @@ pub fn complete_args<'a>(rgb: &'a Path, depth: &'a Path, out: &'a Path) -> Vec<&
         "-o".as_ref(),
         out.as_os_str(),
         "--weights".as_ref(),
-        tiny_weights().as_os_str(),
+        weights.as_os_str(),
     ]
 }
 
