@@ -602,6 +602,23 @@ fn sigterm_finishes_the_request_in_flight_then_exits_0() {
 }
 
 #[test]
+fn a_request_past_the_timeout_gets_504_and_the_server_goes_on() {
+    // A 240x320 frame takes over a second on lavapipe, far past 10 ms.
+    let server = Server::start(&["--timeout", "0.01"]);
+    let r = server.post(&sample_form());
+    assert_eq!(r.status, 504, "{}", r.text());
+    assert!(
+        r.error().contains("over the server's timeout of 0.01 s"),
+        "{}",
+        r.error()
+    );
+    assert!(!r.header("content-type").unwrap_or("").contains("npy"));
+    let m = server.get("/metrics").text();
+    assert!(m.contains("dcirnet_errors_total{kind=\"timeout\"} 1"), "{m}");
+    assert_eq!(server.get("/healthz").status, 200);
+}
+
+#[test]
 fn a_lost_device_is_reported_and_the_server_exits_3_without_answering_depth() {
     let mut server = Server::start_with_env(&[], &[("DCIRNET_SERVE_LOSE_DEVICE_AFTER", "1")]);
     assert_eq!(server.post(&sample_form()).status, 200);
