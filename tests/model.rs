@@ -8,53 +8,32 @@
 
 mod common;
 
-use common::{assert_close, ctx, golden};
+use common::{ctx, golden};
 use dcirnet::eval::metrics::{transcg_image_metrics, Variant};
-use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, KernelProfile};
-
-const TOL: f64 = 1e-4;
+use dcirnet::testing::golden::{GoldenRun, TOLERANCE};
+use dcirnet::{DcirNet, KernelProfile};
 
 fn check(profile: KernelProfile, h: usize, w: usize) {
     let net = DcirNet::from_store(golden::weights()).unwrap();
     let gold = golden::at(h, w);
-    let (rgb, _) = golden::hwc(&gold, "rgb");
-    let (depth, _) = golden::hwc(&gold, "depth_raw");
-    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
-    let mut options = CompleterOptions::new(h, w);
-    options.debug_outputs = true;
-    options.profile = Some(profile);
-    let completer = DepthCompleter::new(ctx(profile), &net, &options).unwrap();
-    completer
-        .graph()
-        .poison(completer.context().queue(), f32::NAN);
-    let out = completer.complete(&rgb8, &depth).unwrap();
+    let run = GoldenRun::new(ctx(profile), &net, &gold, profile, (h, w)).unwrap();
     let case = |n: &str| format!("{profile} {h}x{w} {n}");
-    for (name, got) in [("D_ref", &out.depth), ("D0", &out.coarse)] {
-        let (want, _) = golden::hwc(&gold, name);
-        eprintln!(
-            "{}: {:.2e}",
-            case(name),
-            dcirnet::cpu::max_rel_error(got, &want)
+    for (name, err) in run.errors(&gold).unwrap() {
+        eprintln!("{}: {err:.2e}", case(name));
+        assert!(
+            err <= TOLERANCE,
+            "{}: max |gpu - ref| / max |ref| = {err:.3e} > {TOLERANCE:.0e}",
+            case(name)
         );
-        assert_close(got, &want, TOL, &case(name));
     }
-    let [alpha, beta, phi] = out.debug.clone().unwrap();
-    for (name, got) in [("alpha", alpha), ("beta", beta), ("phi", phi)] {
-        let (want, _) = golden::hwc(&gold, name);
-        eprintln!(
-            "{}: {:.2e}",
-            case(name),
-            dcirnet::cpu::max_rel_error(&got, &want)
-        );
-        assert_close(&got, &want, TOL, &case(name));
-    }
+    let (out, depth, rgb8) = (&run.completion, &run.depth, &run.rgb);
     // Metrics on both predictions, with the valid raw depth standing in for ground truth. The
     // error metrics agree to 1e-5 (relative). A δ value may differ only by pixels whose ratio lies
     // within float32 noise (1e-5 relative) of the threshold, where a 1e-6 change flips the count.
     let (want, _) = golden::hwc(&gold, "D_ref");
     let mask: Vec<bool> = depth.iter().map(|&d| d > 1e-3).collect();
-    let a = transcg_image_metrics(&out.depth, &depth, &mask);
-    let b = transcg_image_metrics(&want, &depth, &mask);
+    let a = transcg_image_metrics(&out.depth, depth, &mask);
+    let b = transcg_image_metrics(&want, depth, &mask);
     for v in [Variant::Official, Variant::Strict] {
         let (ma, mb) = (a.get(v).unwrap().as_array(), b.get(v).unwrap().as_array());
         for (x, y) in ma[..3].iter().zip(&mb[..3]) {
@@ -89,7 +68,7 @@ fn check(profile: KernelProfile, h: usize, w: usize) {
         }
     }
     // Determinism.
-    let again = completer.complete(&rgb8, &depth).unwrap();
+    let again = run.completer.complete(rgb8, depth).unwrap();
     assert!(
         out.depth
             .iter()

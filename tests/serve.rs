@@ -614,7 +614,10 @@ fn a_request_past_the_timeout_gets_504_and_the_server_goes_on() {
     );
     assert!(!r.header("content-type").unwrap_or("").contains("npy"));
     let m = server.get("/metrics").text();
-    assert!(m.contains("dcirnet_errors_total{kind=\"timeout\"} 1"), "{m}");
+    assert!(
+        m.contains("dcirnet_errors_total{kind=\"timeout\"} 1"),
+        "{m}"
+    );
     assert_eq!(server.get("/healthz").status, 200);
 }
 

@@ -1,3 +1,8 @@
+//! What the test suite and the developer tasks share.
+//!
+//! [`golden`]: the whole network against a golden file of the PyTorch reference, at one
+//! tolerance (`tests/model.rs` and `cargo xtask gpu-check`).
+//!
 //! Mutation fuzzing of every loader, shared by the test suite (`tests/fuzz_loaders.rs`, a fixed
 //! number of cases) and `cargo xtask fuzz LOADER --seconds N` (long runs):
 //! - [`mutate`]: the mutator (bit flips, truncations, grown and shrunk length fields, huge
@@ -12,6 +17,7 @@
 
 pub mod alloc;
 pub mod craft;
+pub mod golden;
 pub mod loaders;
 pub mod mutate;
 

@@ -26,7 +26,7 @@ fn default_weights(config: &str) -> Result<PathBuf, String> {
 }
 
 /// Random frame inputs: RGB bytes and depths in [0.3, 1.5] m with 30% holes.
-fn frame(h: usize, w: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
+pub(crate) fn frame(h: usize, w: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
     let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
     let rgb = (0..h * w * 3).map(|_| rng.random::<u8>()).collect();
     let depth = (0..h * w)
@@ -47,18 +47,21 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// One engine measurement of a configuration at one size.
-struct EngineRow {
-    build_s: f64,
-    first_s: f64,
-    warm_median_s: f64,
-    warm_min_s: f64,
-    flops: u64,
-    pipelines: usize,
-    stages: Vec<(String, f64, u64)>,
-    memory: dcirnet::graph::MemoryReport,
+pub(crate) struct EngineRow {
+    pub build_s: f64,
+    pub first_s: f64,
+    pub warm_median_s: f64,
+    pub warm_min_s: f64,
+    pub warm_max_s: f64,
+    pub flops: u64,
+    pub pipelines: usize,
+    pub stages: Vec<(String, f64, u64)>,
+    pub memory: dcirnet::graph::MemoryReport,
+    /// The completed depth of the last run (the frame of [`frame`] with seed 7).
+    pub depth: Vec<f32>,
 }
 
-fn bench_engine(
+pub(crate) fn bench_engine(
     ctx: &GpuContext,
     net: &DcirNet,
     (h, w): (usize, usize),
@@ -74,9 +77,10 @@ fn bench_engine(
     completer.complete(&rgb, &depth).map_err(e)?;
     let first_s = t.elapsed().as_secs_f64();
     let mut warm = Vec::new();
+    let mut out = Vec::new();
     for _ in 0..runs.max(1) {
         let t = Instant::now();
-        completer.complete(&rgb, &depth).map_err(e)?;
+        out = completer.complete(&rgb, &depth).map_err(e)?.depth;
         warm.push(t.elapsed().as_secs_f64());
     }
     let graph = completer.graph();
@@ -86,11 +90,13 @@ fn bench_engine(
         build_s,
         first_s,
         warm_min_s: warm.iter().copied().fold(f64::INFINITY, f64::min),
+        warm_max_s: warm.iter().copied().fold(0.0, f64::max),
         warm_median_s: median(warm),
         flops: graph.nodes().iter().map(|n| n.flops).sum(),
         pipelines: graph.pipeline_count(),
         stages: stages.into_iter().map(|(k, (t, f))| (k, t, f)).collect(),
         memory: graph.memory(),
+        depth: out,
     })
 }
 
@@ -162,15 +168,22 @@ pub fn cold_start_child(args: &[String]) -> Result<(), String> {
     Ok(())
 }
 
-/// Runs the child in a new process with the given Mesa cache directory; returns
-/// (process wall seconds, open, build, first inference).
-fn cold_start(weights: &Path, size: &str, cache: &Path) -> Result<[f64; 4], String> {
+/// Runs the child in a new process with the given driver shader-cache directory (Mesa's and
+/// NVIDIA's) and extra environment; returns (process wall seconds, open, build, first inference).
+pub(crate) fn cold_start(
+    weights: &Path,
+    size: &str,
+    cache: &Path,
+    env: &[(&str, &str)],
+) -> Result<[f64; 4], String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let t = Instant::now();
     let out = Command::new(exe)
         .args(["bench", "cold-start", "--size", size, "--weights"])
         .arg(weights)
         .env("MESA_SHADER_CACHE_DIR", cache)
+        .env("__GL_SHADER_DISK_CACHE_PATH", cache)
+        .envs(env.iter().copied())
         .output()
         .map_err(|e| e.to_string())?;
     let wall = t.elapsed().as_secs_f64();
@@ -278,8 +291,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let cache =
                 std::env::temp_dir().join(format!("dcirnet-cold-{config}-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&cache);
-            let empty = cold_start(&weights, &size, &cache)?;
-            let warm = cold_start(&weights, &size, &cache)?;
+            let empty = cold_start(&weights, &size, &cache, &[])?;
+            let warm = cold_start(&weights, &size, &cache, &[])?;
             let _ = std::fs::remove_dir_all(&cache);
             for (what, v) in [("empty Mesa cache", empty), ("populated Mesa cache", warm)] {
                 println!(

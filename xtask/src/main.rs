@@ -23,6 +23,10 @@
 //! - `fuzz LOADER|all [--seconds N] [--seed S]`: the mutation fuzzer of the loaders
 //!   (`dcirnet::testing`, the same one `tests/fuzz_loaders.rs` runs for a fixed number of cases)
 //!   for N seconds per loader (default 60), with the counts and the memory peaks.
+//! - `gpu-check [--dry-run] [--out DIR] [--runs N] [...]`: the GPU kernel profile on a real GPU
+//!   against the goldens, both configurations benchmarked next to PyTorch on CUDA (fp32, TF32,
+//!   fp16 autocast) in the same call, one table last and the log under `--out`; refuses a CPU
+//!   adapter unless `--dry-run` (README "Developer tasks" says how to carry it).
 //! - `parity [--config paper] [--sizes 224x224,240x320,126x224]`: the engine against the PyTorch
 //!   reference in the same run (needs the torch environment: `bash xtask/reference/setup-torch.sh`).
 //! - `synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite]
@@ -39,6 +43,7 @@ mod bench_gemm;
 mod bench_heads;
 mod bench_model;
 mod fuzz;
+mod gpu_check;
 mod interop;
 mod jit;
 mod load;
@@ -65,6 +70,7 @@ fn main() {
         Some("jit") => jit::run(&args[1..]),
         Some("load") => load::run(&args[1..]),
         Some("fuzz") => fuzz::run(&args[1..]),
+        Some("gpu-check") => gpu_check::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -80,7 +86,7 @@ fn main() {
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
              | cargo xtask pipelines [...] | cargo xtask jit KEY... \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
-             | cargo xtask load [--clients C] [--requests R] [...] | cargo xtask fuzz LOADER|all [--seconds N]"
+             | cargo xtask load [--clients C] [--requests R] [...] | cargo xtask fuzz LOADER|all [--seconds N] | cargo xtask gpu-check [--dry-run] [...]"
                 .to_string(),
         ),
     };

@@ -1,0 +1,73 @@
+//! `cargo xtask gpu-check`: a CPU adapter is refused without `--dry-run`, and the dry run goes
+//! through the whole flow on lavapipe (golden check in the GPU profile, benchmark, table).
+
+use std::process::Command;
+
+fn xtask(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        // The paths it reads (tests/golden, xtask/reference) are relative to the repository root.
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("run xtask")
+}
+
+#[test]
+fn a_cpu_adapter_is_refused_without_dry_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = xtask(&["gpu-check", "--out", dir.path().to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("is a CPU adapter") && stderr.contains("--dry-run"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn the_dry_run_checks_the_gpu_profile_and_prints_the_table_last() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = xtask(&[
+        "gpu-check",
+        "--dry-run",
+        "--no-cold-start",
+        "--runs",
+        "1",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = std::fs::read_to_string(dir.path().join("summary.md")).unwrap();
+    assert!(stdout.trim_end().ends_with(summary.trim_end()), "{stdout}");
+    assert!(summary.contains("gpu profile, dry run"), "{summary}");
+    let golden = summary
+        .lines()
+        .find(|l| l.starts_with("| tiny 126x224 |"))
+        .unwrap_or_else(|| panic!("no golden row: {summary}"));
+    assert!(golden.ends_with("| ok |"), "{golden}");
+    let bench = summary
+        .lines()
+        .find(|l| l.starts_with("| tiny | 126x224 |"))
+        .unwrap_or_else(|| panic!("no benchmark row: {summary}"));
+    let ms: f64 = bench
+        .split('|')
+        .nth(3)
+        .unwrap()
+        .trim()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(ms > 0.0, "{bench}");
+    let log = std::fs::read_to_string(dir.path().join("gpu-check.log")).unwrap();
+    assert!(log.starts_with("adapter: "), "{log}");
+    for npy in ["126x224_rgb.npy", "126x224_depth.npy", "126x224_engine.npy"] {
+        assert!(dir.path().join("frames-tiny").join(npy).exists(), "{npy}");
+    }
+}
