@@ -461,7 +461,7 @@ fn summary(
     }
     let _ = writeln!(
         t,
-        "\n| config | size | engine ms (min-max) | GFLOP/s | % GEMM | torch fp32 ms | tf32 ms | fp16 ms | engine vs torch fp32 | engine err | tf32 err | fp16 err | cold s | graph MB | pipelines |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+        "\n| config | size | engine ms (min-max) | GFLOP/s | % GEMM | torch fp32 ms | tf32 ms | fp16 ms | speed-up over torch fp32 | engine err vs torch fp32 | tf32 err | fp16 err | cold s | graph MB | pipelines |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     );
     for r in rows {
         let e = &r.engine;
