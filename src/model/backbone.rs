@@ -1,5 +1,5 @@
 //! One Swin branch of the backbone (`backbone_rgb_branch` or `backbone_xyz_branch`), in the
-//! segmentation-style form of SwinDRNet (architecture §4): zero padding instead of window
+//! segmentation form of SwinDRNet (docs/design.md#swin-backbone): zero padding instead of window
 //! clipping, odd blocks always shifted, padded tokens attended with k = b_k and v = b_v, patch
 //! merging that pads odd grids, and an output LayerNorm per stage.
 
@@ -175,7 +175,8 @@ fn patch_embed(
     )
 }
 
-/// One Swin block (§4.3): x + proj(W-MSA(LN1(x))), then x + fc2(GELU(fc1(LN2(x)))).
+/// One Swin block: x + proj(W-MSA(LN1(x))), then x + fc2(GELU(fc1(LN2(x))))
+/// (docs/design.md#stages-and-blocks).
 #[allow(clippy::too_many_arguments)]
 fn swin_block(
     g: &mut Graph,

@@ -159,7 +159,7 @@ fn limit(key: &str) -> &'static Limit {
         .expect("every configuration key has a limit")
 }
 
-/// How the fusion module turns its one-channel weight maps into gates (§15 D7).
+/// How the fusion module turns its one-channel maps into gates (docs/design.md#open-choices).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FusionGate {
@@ -169,7 +169,7 @@ pub enum FusionGate {
     Softmax,
 }
 
-/// What the fusion module's ChannelEmbed reads (§15 D9).
+/// What the fusion module's ChannelEmbed reads (docs/design.md#open-choices).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FusionMode {
@@ -237,7 +237,7 @@ impl DcirConfig {
         }
     }
 
-    /// The CPU-trainable configuration (§11): C0 32, depths 2,2,2,2, heads 1,2,4,8, decoder 64, Cr 16.
+    /// The CPU-trainable configuration: C0 32, depths 2,2,2,2, heads 1,2,4,8, decoder 64, Cr 16.
     pub fn tiny() -> Self {
         DcirConfig {
             embed_dim: 32,

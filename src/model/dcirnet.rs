@@ -1,4 +1,4 @@
-//! The whole network (architecture §3, Fig. 2): two Swin branches, a fusion module per stage,
+//! The whole network (docs/design.md#overview): two Swin branches, a fusion module per stage,
 //! the UPerNet decoder and the CSPN++ refinement.
 
 use super::backbone::swin_branch;

@@ -1,6 +1,6 @@
-//! The UPerNet decoder `decode_head_depth_restoration` (SwinDRNet `UPerHead`, architecture §6):
+//! The UPerNet decoder `decode_head_depth_restoration` (SwinDRNet `UPerHead`):
 //! PPM on P3, lateral 1×1 convs, the top-down path, the FPN 3×3 convs and `fpn_bottleneck`, then
-//! `conv_seg` and the bilinear resize to the input size.
+//! `conv_seg` and the bilinear resize to the input size (docs/design.md#upernet-decoder).
 //!
 //! The PPM's `cat` + `resize` is read by the bottleneck conv itself (its A-read resamples the
 //! pooled maps); `fpn_bottleneck`'s has the choices of [`CatMode`].

@@ -1,5 +1,5 @@
-//! The cross-modal fusion module `fusion_i` (CMFM, architecture §5): DEPA-style spatial gating
-//! (eqs. 1-4) and CMX's ChannelEmbed (eq. 5), from the stage features of both branches.
+//! The cross-modal fusion module `fusion_i` (CMFM, docs/design.md#cross-modal-fusion): DEPA
+//! spatial gating (eqs. 1-4) and CMX's ChannelEmbed (eq. 5), from both branches' stage features.
 //!
 //! Graph: one 7×7 implicit-GEMM conv over cat[R, D] computes the six single-output CBS convs
 //! (SiLU), the gate kernel computes the 5×5 mixes, the gates and X = cat[R·Ad, D·Ar] (or the

@@ -1,5 +1,5 @@
-//! Network inputs (architecture §2): RGB in [0, 1] without mean/std normalisation, raw depth in
-//! metres with every invalid value set to exactly 0.
+//! Network inputs (docs/design.md#input-preparation): RGB in [0, 1] without mean/std
+//! normalisation, raw depth in metres with every invalid value set to exactly 0.
 
 /// The depths a sensor reading must lie in to count as valid; anything else becomes 0.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -1,4 +1,4 @@
-//! The network, in modules named as in the architecture document: configuration, weights, the
+//! The network, in modules named as in docs/design.md: configuration, weights, the
 //! Swin backbone branches, fusion, decoder and refinement.
 
 pub mod backbone;

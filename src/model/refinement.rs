@@ -1,5 +1,5 @@
-//! The depth refinement `refine` (architecture §7): the full-resolution neck (D13) and CSPN++ in
-//! BP-Net's form (eqs. 6-8).
+//! The depth refinement `refine`: the full-resolution neck and CSPN++ in
+//! BP-Net's form (eqs. 6-8; docs/design.md#cspn-refinement).
 //!
 //! Graph: `neck_reduce` (1×1) at 1/4 resolution; `neck_fuse` over the materialised
 //! `cat[up(r), rgb, D0, raw]` (channels padded to a multiple of 4); the five heads'
@@ -73,7 +73,7 @@ pub fn refinement(
     let relu3 = ConvSpec::same(3, Act::Relu);
     let lin3 = ConvSpec::same(3, Act::None);
 
-    // Neck (D13).
+    // Neck (docs/design.md#neck).
     let name = format!("{PREFIX}.neck_reduce");
     let (conv, bn) = (format!("{name}.conv"), format!("{name}.bn"));
     let reduce = convs::linear_1x1(

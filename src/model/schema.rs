@@ -1,5 +1,6 @@
-//! The state-dict names and shapes a configuration expects (architecture §9, §11): used to check a
-//! weights file before loading it, and to make random weights for benchmarks and tests.
+//! The state-dict names and shapes a configuration expects (docs/design.md#configurations):
+//! used to check a weights file before loading it, and to make random weights for benchmarks
+//! and tests.
 
 use super::config::DcirConfig;
 use std::collections::BTreeMap;
@@ -53,8 +54,8 @@ pub fn swin_branch(cfg: &DcirConfig, prefix: &str) -> BTreeMap<String, Vec<usize
     m
 }
 
-/// Every tensor of the whole network (§9): both branches, the four fusion modules, the decoder and
-/// the refinement.
+/// Every tensor of the whole network (docs/design.md#configurations): both branches, the four
+/// fusion modules, the decoder and the refinement.
 pub fn model(cfg: &DcirConfig) -> BTreeMap<String, Vec<usize>> {
     let mut m = swin_branch(cfg, "backbone_rgb_branch");
     m.extend(swin_branch(cfg, "backbone_xyz_branch"));
@@ -92,7 +93,7 @@ fn conv_bn(m: &mut BTreeMap<String, Vec<usize>>, name: &str, cout: usize, cin: u
     batch_norm(m, &format!("{name}.bn"), cout);
 }
 
-/// The fusion module of stage `i` (§9.2).
+/// The fusion module of stage `i`.
 pub fn fusion(cfg: &DcirConfig, i: usize) -> BTreeMap<String, Vec<usize>> {
     let mut m = BTreeMap::new();
     let c = cfg.stage_channels(i);
@@ -143,7 +144,7 @@ pub fn fusion(cfg: &DcirConfig, i: usize) -> BTreeMap<String, Vec<usize>> {
     m
 }
 
-/// The UPerNet head `decode_head_depth_restoration` (§9.3).
+/// The UPerNet head `decode_head_depth_restoration`.
 pub fn decoder(cfg: &DcirConfig) -> BTreeMap<String, Vec<usize>> {
     let mut m = BTreeMap::new();
     let p = "decode_head_depth_restoration";
@@ -181,7 +182,7 @@ pub fn decoder(cfg: &DcirConfig) -> BTreeMap<String, Vec<usize>> {
     m
 }
 
-/// The refinement: neck and CSPN heads (§9.3).
+/// The refinement: neck and CSPN heads.
 pub fn refinement(cfg: &DcirConfig) -> BTreeMap<String, Vec<usize>> {
     let mut m = BTreeMap::new();
     let cr = cfg.refine_channels;
@@ -228,7 +229,7 @@ mod tests {
 
     #[test]
     fn branch_parameter_counts_match_the_spec() {
-        // §9.1: 27,520,698 per paper branch; §11: 2,282,926 per tiny branch.
+        // 27,520,698 per paper branch, 2,282,926 per tiny one (docs/design.md#compute).
         assert_eq!(
             parameter_count(&swin_branch(&DcirConfig::paper(), "b")),
             27_520_698
