@@ -101,7 +101,7 @@ enum Command {
         #[arg(long, value_name = "K/N")]
         shard: Option<String>,
     },
-    /// Evaluates on a TransCG or DREDS tree by the protocols of architecture §14 (TransCG at
+    /// Evaluates on a TransCG or DREDS tree by their evaluation protocols (TransCG at
     /// 240x320, DREDS at 224x224) and prints the official and strict tables (RMSE, REL, MAE in
     /// metres; δ1.05, δ1.10, δ1.25 in %).
     #[command(after_help = EXIT_CODES)]

@@ -396,7 +396,7 @@ pub fn complete_frame(
             summary += &format!(", preview {}", p.display());
         }
         if let (Some(p), Some(k)) = (&files.ply, &camera) {
-            // Point clouds use the completed depth clamped at 0 (architecture §2).
+            // Point clouds use the completed depth clamped at 0 (docs/design.md#camera-conventions).
             let clamped = DepthMap::new(
                 completed.width,
                 completed.height,

@@ -1,7 +1,8 @@
-//! `dcirnet eval`: the evaluation protocols of architecture §14 on a dataset tree, through
+//! `dcirnet eval`: the evaluation protocols on a dataset tree, through
 //! [`dcirnet::eval`]: each sample pre-processed at the protocol size (TransCG 240×320, DREDS
 //! 224×224), predicted by the chosen method at that size, scored per image, averaged, and
-//! printed as the paper's tables in the official and strict variants.
+//! printed as the paper's tables in the official and strict variants
+//! (docs/design.md#evaluation-protocols).
 
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;

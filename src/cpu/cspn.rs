@@ -1,4 +1,5 @@
-//! Reference CSPN++ refinement ops (§7.2-7.3, BP-Net's form) and the per-pixel head ops, in f64.
+//! Reference CSPN++ refinement ops (BP-Net's form) and the per-pixel head ops, in f64
+//! (docs/design.md#cspn-refinement).
 
 use super::conv::Map;
 

@@ -1,5 +1,5 @@
-//! Reference spatial gating of the cross-modal fusion module (§5, eqs. 1-4), unfolded (conv,
-//! BatchNorm, SiLU as PyTorch runs them), in f64.
+//! Reference spatial gating of the cross-modal fusion module (eqs. 1-4), unfolded (conv,
+//! BatchNorm, SiLU as PyTorch runs them), in f64 (docs/design.md#cross-modal-fusion).
 
 use super::conv::{conv2d, Conv, Map};
 use crate::ops::fusion_gate::{Gate, Mode};

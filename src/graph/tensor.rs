@@ -13,7 +13,8 @@ impl TensorId {
     }
 }
 
-/// Element type. The engine computes in f32 throughout (the refinement must, §1 of the spec).
+/// Element type. The engine computes in f32 throughout, as the CSPN++ refinement must
+/// (docs/design.md#numerical-conventions).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DType {
     /// 32-bit float.

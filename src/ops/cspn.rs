@@ -1,6 +1,6 @@
-//! CSPN++ in BP-Net's formulation (§7.2-7.3): the affinity normalisation that turns each head's
+//! CSPN++ in BP-Net's formulation: the affinity normalisation that turns each head's
 //! k²−1 raw weights into a local kernel, and the propagation of the three kernel sizes' depth
-//! states, fp32 and deterministic.
+//! states, fp32 and deterministic (docs/design.md#heads, docs/design.md#propagation).
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};

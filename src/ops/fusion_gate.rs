@@ -1,7 +1,7 @@
-//! The spatial gating of the cross-modal fusion module (§5, eqs. 1-4, DEYOLO's DEPA) after its
+//! The spatial gating of the cross-modal fusion module (eqs. 1-4, DEYOLO's DEPA) after its
 //! single-output convs: the two 5×5 mix convs, the gates G, Ar, Ad (sigmoid, or the literal
 //! spatial softmax over all h·w positions), the cross gating R·Ad, D·Ar and their concatenation
-//! (or sum), in `shaders/fusion_gate.wgsl`.
+//! (or sum), in `shaders/fusion_gate.wgsl` (docs/design.md#cross-modal-fusion).
 //!
 //! The six C→1 convs (proj, ms_3, ms_7 of each modality) are one implicit-GEMM conv: a 7×7 conv
 //! over cat[R, D] with six outputs (the 3×3 kernels zero-embedded), see [`single_convs`]: the CPU
@@ -17,7 +17,7 @@ use crate::shader::{Defines, KernelKey};
 /// How the fusion gates are computed (config `fusion_gate`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Gate {
-    /// `sigmoid` (D7, the default).
+    /// `sigmoid` (the default, docs/design.md#open-choices).
     #[default]
     Sigmoid,
     /// Softmax over all h·w positions of each one-channel map (the paper's literal reading).
@@ -27,7 +27,7 @@ pub enum Gate {
 /// What the gated features become (config `fusion_mode`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Mode {
-    /// `cat[R·Ad, D·Ar]`, 2C channels (D9, the default).
+    /// `cat[R·Ad, D·Ar]`, 2C channels (the default, docs/design.md#open-choices).
     #[default]
     Concat,
     /// `R·Ad + D·Ar`, C channels.
