@@ -1,4 +1,4 @@
-// The spatial gating of the cross-modal fusion module (§5, eqs. 1-4), after its single-output
+// The spatial gating of the cross-modal fusion module (eqs. 1-4), after its single-output
 // CBS convs. `s` holds, per pixel, the SiLU outputs (proj_rgb, ms_rgb_3, ms_rgb_7, proj_depth,
 // ms_depth_3, ms_depth_7, 0, 0) of the two 3x3 and one 7x7 C→1 convs of each modality.
 // - LOGITS: Wf = proj_rgb + proj_depth; Wr = SiLU(mix_rgb 5x5 over (ms_rgb_3, ms_rgb_7) + b);

@@ -1,8 +1,9 @@
-// The network's input stage (architecture §2): nearest resampling of the camera frame to the
+// The network's input stage: nearest resampling of the camera frame to the
 // network size with the exact index rule src = min(floor(dst·in/out), in − 1) (integer
 // arithmetic, as cv2's INTER_NEAREST), RGB from 0..255 values to [0, 1] (ToTensor: no mean/std),
 // and raw depth sanitised: NaN, ±inf, values ≤ 0 and outside [min, max] become exactly 0.
 // Every input path (CLI buffers, a host's textures) feeds this one kernel, so they agree bit for bit.
+// See docs/design.md#input-preparation.
 #import grid
 
 struct Params {

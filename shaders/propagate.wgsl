@@ -1,4 +1,4 @@
-// CSPN++ propagation (§7.3, BP-Net's form), fp32. Three kernel sizes k_j = 2·R_j + 1 each keep a
+// CSPN++ propagation (BP-Net's form), fp32. Three kernel sizes k_j = 2·R_j + 1 each keep a
 // state, stored together as one vec4 per pixel (D_0, D_1, D_2, 0). One step, per pixel:
 //     D_j ← (1 − φ_j)·Σ_{|dy|,|dx| ≤ R_j} K_j[(dy + R_j)·k_j + dx + R_j]·D_j[y + dy, x + dx] + φ_j·raw
 // with taps outside the image skipped (zero padding, no renormalisation). The kernels of a pixel

@@ -34,7 +34,7 @@ struct Params {
 const WS: u32 = 7u;
 const NONE: u32 = 0xffffffffu;
 
-// Region label of a rolled-grid coordinate for the shift mask (spec 4.5).
+// Region label of a rolled-grid coordinate for the shift mask (docs/design.md#window-attention).
 fn label(r: u32, n: u32) -> u32 {
     return select(select(2u, 1u, r < n - p.shift), 0u, r < n - WS);
 }

@@ -391,7 +391,7 @@ fn resize_pool_and_concat_match_reference() {
             &format!("adaptive pool {}x{} -> {s}", pin.h, pin.w),
         );
     }
-    // PyTorch's bins for 4 rows into 6 (§10, 126x224 stage 3).
+    // PyTorch's bins for 4 rows into 6 (126x224 stage 3, docs/design.md#shapes).
     let bins: Vec<_> = (0..6).map(|o| cpu::resize::pool_bin(o, 4, 6)).collect();
     assert_eq!(bins, [(0, 1), (0, 2), (1, 2), (2, 3), (2, 4), (3, 4)]);
 }

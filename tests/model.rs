@@ -2,7 +2,7 @@
 //! reference's goldens at 224×224, 240×320 and 126×224:
 //! - max |gpu − ref| / max |ref| <= 1e-4 for D_ref and D0, and for the fused features, F_dec,
 //!   α, β and φ on the way;
-//! - the §14 metrics of the engine's and the reference's D_ref (against the raw depth as a
+//! - the TransCG metrics of the engine's and the reference's D_ref (against the raw depth as a
 //!   stand-in ground truth) agree to 1e-5;
 //! - two runs give bit-identical output.
 

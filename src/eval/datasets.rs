@@ -1,8 +1,8 @@
-//! Readers of the DREDS and TransCG dataset layouts (architecture §14), producing samples
-//! pre-processed exactly as §2 says for each dataset.
+//! Readers of the DREDS and TransCG dataset layouts (docs/design.md#evaluation-protocols),
+//! producing samples pre-processed exactly as each dataset's protocol says.
 //!
-//! **DREDS** ([`DredsDataset`], §14.1): `root/*/*_color.png` (SwinDRNet's glob; `root` is a
-//! split such as `DREDS-CatKnown/test` or `DREDS-CatNovel`), with per frame `<id>`:
+//! **DREDS** ([`DredsDataset`], docs/design.md#dreds): `root/*/*_color.png` (SwinDRNet's glob;
+//! `root` is a split such as `DREDS-CatKnown/test` or `DREDS-CatNovel`), with per frame `<id>`:
 //! `<id>_color.png`, `<id>_simDepthImage.exr` (raw, or `_depth_415.exr` for the real STD set),
 //! `<id>_depth_120.exr` (GT, or `_gt_depth.exr`), `<id>_mask.exr` (instance id / 255, or
 //! `_mask.png` with the ids), `<id>_meta.txt` (`index label folder name scale material ...`
@@ -13,8 +13,8 @@
 //! materials to the object mask (all of transparent, specular and diffuse by default, the
 //! published setting).
 //!
-//! **TransCG** ([`TransCgDataset`], §14.2): `root/metadata.json` lists the split's scenes;
-//! `root/scene{k}/metadata.json` lists the valid perspectives per camera;
+//! **TransCG** ([`TransCgDataset`], docs/design.md#transcg): `root/metadata.json` lists the
+//! split's scenes; `root/scene{k}/metadata.json` lists the valid perspectives per camera;
 //! `root/scene{k}/{p}/rgb{c}.png`, `depth{c}.png`, `depth{c}-gt.png`, `depth{c}-gt-mask.png`
 //! with `c` = 1 (D435) or 2 (L515); `root/camera_intrinsics/1-camIntrinsics-D435.npy` and
 //! `2-camIntrinsics-L515.npy` (or the later names without the number). Pre-processing: every
@@ -414,7 +414,8 @@ pub fn load_dreds_frame(f: &DredsFrame, opts: &DredsOptions) -> Result<Sample> {
         })
         .collect();
     let intrinsics = if f.real {
-        // DREDS-STD's D415 at 1280×720 (§14.1); the principal point follows the sim convention.
+        // DREDS-STD's D415 at 1280×720 (docs/design.md#camera-conventions); the principal point
+        // follows the sim convention.
         Intrinsics {
             fx: 918.295 * size.0 as f64 / 1280.0,
             fy: 917.544 * size.1 as f64 / 720.0,

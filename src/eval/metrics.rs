@@ -1,10 +1,10 @@
-//! The depth-completion metrics of the two evaluation protocols (architecture §14), each in an
-//! **official** variant that reproduces the published code, errata included (§20 E1, E2), and a
-//! **strict** variant beside it.
+//! The depth-completion metrics of the two evaluation protocols, each in an
+//! **official** variant that reproduces the published code, quirks included, and a
+//! **strict** variant beside it (docs/design.md#evaluation-protocols).
 //!
 //! All metrics are in metres, δ in percent; per image, then averaged over images.
 //!
-//! | | DREDS (§14.1, SwinDRNet) | TransCG (§14.2, `Masked*`) |
+//! | | DREDS (SwinDRNet) | TransCG (`Masked*`) |
 //! |---|---|---|
 //! | region `M` | `GT > 0` (NaN/inf → 0) ∧ object mask, after the 224-rows × 126-cols nearest resample | `GT ≥ 0.01` ∧ `gt-mask ≠ 0` |
 //! | RMSE | `sqrt(mean_M (g−p)²)` | same |
@@ -12,8 +12,8 @@
 //! | MAE | `mean_M |g−p|` | same |
 //! | δ_x | `mean_M [max(g/p, p/g) < x]` | `mean_M [max(p/(g+1e-8), g/p) < x]` |
 //! | official, empty `M` | image skipped | errors 0, δ 100 %, and the image counts |
-//! | official, `p < 0` (E1) | passes every δ (both ratios negative); `p = +0` fails | same |
-//! | official, NaN/inf anywhere in `p` (E2) | NaN propagates into the image's values and the average | errors 0 for that image (mask multiplies instead of selects, then non-finite → 0); δ as computed |
+//! | official, `p < 0` | passes every δ (both ratios negative); `p = +0` fails | same |
+//! | official, NaN/inf anywhere in `p` | NaN propagates into the image's values and the average | errors 0 for that image (mask multiplies instead of selects, then non-finite → 0); δ as computed |
 //! | strict | empty `M` skipped; `p ≤ 0` or non-finite fails δ; non-finite `p` inside `M` makes the errors non-finite (never hidden) | same |
 //!
 //! Per-pixel arithmetic is float32, as in the official PyTorch code (so `2.5/2 = 1.25` is not
@@ -43,9 +43,9 @@ pub const TRANSCG_EPS: f32 = 1e-8;
 /// Which protocol's formulas.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Protocol {
-    /// §14.1, SwinDRNet's `get_metrics_depth_restoration_inference`.
+    /// SwinDRNet's `get_metrics_depth_restoration_inference` (docs/design.md#dreds).
     Dreds,
-    /// §14.2, TransCG's `Masked*` metrics.
+    /// TransCG's `Masked*` metrics (docs/design.md#transcg).
     TransCg,
 }
 
@@ -238,7 +238,7 @@ pub fn dreds_image_metrics(pred: &[f32], gt: &[f32], object_mask: &[bool]) -> Im
 }
 
 /// SwinDRNet's metric resample of a row-major `w×h` map: nearest to 224 rows × 126 columns
-/// (`F.interpolate(x, size=[224, 126], mode='nearest')`; §14.1's axis quirk: the tensor's
+/// (`F.interpolate(x, size=[224, 126], mode='nearest')`; an axis quirk: the tensor's
 /// rows are the first size, so a 224×224 prediction keeps every row and 126 of its columns).
 pub fn dreds_resample<T: Copy>(data: &[T], w: usize, h: usize) -> Vec<T> {
     crate::io::resize::resize_nearest(data, w, h, 1, DREDS_METRIC_COLS, DREDS_METRIC_ROWS)
@@ -261,7 +261,7 @@ pub fn dreds_image(
     )
 }
 
-/// The TransCG `Masked*` metrics of one image (§14.2; no resampling: the protocol evaluates at
+/// The TransCG `Masked*` metrics of one image (no resampling: the protocol evaluates at
 /// the 240×320 inference size): `pred`, `gt` in metres (pre-processed: [0.3, 1.5] m, else 0)
 /// and the transparent-object mask `gt_mask` (`depth{c}-gt-mask ≠ 0`).
 ///

@@ -288,7 +288,7 @@ pub fn read_depth_bytes(bytes: &[u8], origin: &Path, opts: &DepthReadOptions) ->
 /// 2. a channel named `Z` (OpenEXR's depth channel), else `Y` (luminance-only files);
 /// 3. when `R`, `G` and `B` are all present (DREDS' `_simDepthImage.exr` and
 ///    `_depth_120.exr`): `B`. The official loader reads these files with OpenCV, which returns
-///    channels in B, G, R order, and keeps channel 0 (architecture §2), that is `B`. In the DREDS
+///    channels in B, G, R order, and keeps channel 0, that is `B`. In the DREDS
 ///    files the three channels hold the same depth;
 /// 4. otherwise none (the file is refused).
 pub fn pick_depth_channel(img: &ExrImage) -> Option<usize> {

@@ -5,7 +5,7 @@
 //! | 8-bit RGB | as is |
 //! | 8-bit RGBA | alpha dropped (not composited: the colour channels are kept as stored) |
 //! | 8-bit grayscale (+alpha) | the gray value replicated to R, G and B (alpha dropped), as PIL's `convert('RGB')` does in SwinDRNet's loader |
-//! | 16-bit or float PNG | refused: the network's input is `uint8/255` (architecture §2) and a silent 16→8-bit conversion would hide a wrong file, such as a depth map passed as the colour image |
+//! | 16-bit or float PNG | refused: the network's input is `uint8/255` (docs/design.md#input-preparation) and a silent 16→8-bit conversion would hide a wrong file, such as a depth map passed as the colour image |
 //!
 //! ```
 //! use dcirnet::io::image::{read_rgb, write_rgb_png, RgbImage};

@@ -1,7 +1,7 @@
 //! Pinhole camera intrinsics (`fx fy cx cy` in pixels, at a stated resolution), read from a
 //! TransCG `camIntrinsics` `.npy` (3×3 K) or a JSON file, and scaled to another resolution.
 //!
-//! Conventions (architecture §13): pixel `(u, v)` (column, row) back-projects to
+//! Conventions (docs/design.md#camera-conventions): pixel `(u, v)` (column, row) back-projects to
 //! `X = (u − cx)·Z/fx`, `Y = (v − cy)·Z/fy`, `Z` — OpenCV's camera frame, x right, y down,
 //! z forward. Intrinsics given at `width×height` are used at another resolution `W×H` the way
 //! TransCG's `get_xyz` does: `fx, cx` times `W/width` and `fy, cy` times `H/height`.
@@ -169,7 +169,7 @@ impl Intrinsics {
         }
     }
 
-    /// DREDS' simulated camera at `width×height` (architecture §13, SwinDRNet's
+    /// DREDS' simulated camera at `width×height` (docs/design.md#camera-conventions, SwinDRNet's
     /// `get_surface_normal`): `fx = 446.31·W/640`, `fy = 446.31·H/360`, `cx = W//2 − 0.5`,
     /// `cy = H//2 − 0.5`.
     pub fn dreds_sim(width: u32, height: u32) -> Self {

@@ -1,10 +1,10 @@
 //! Point clouds: depth back-projected through pinhole intrinsics, written as PLY.
 //!
 //! Every valid pixel (finite, positive depth) `(u, v)` becomes the point
-//! `((u − cx)·Z/fx, (v − cy)·Z/fy, Z)` in metres in the camera frame (x right, y down,
-//! z forward; architecture §13), with the intrinsics first scaled to the depth map's resolution
-//! ([`Intrinsics::scaled_to`]). Invalid pixels are skipped. An RGB image of the same size
-//! colours the points.
+//! `((u − cx)·Z/fx, (v − cy)·Z/fy, Z)` in metres in the camera frame (x right, y down, z forward;
+//! docs/design.md#camera-conventions), with the intrinsics first scaled to the depth map's
+//! resolution ([`Intrinsics::scaled_to`]). Invalid pixels are skipped. An RGB image of the
+//! same size colours the points.
 //!
 //! The PLY has one `vertex` element with `float x, y, z` and, with colour, `uchar red, green,
 //! blue`, in `binary_little_endian` (compact; what MeshLab, Open3D and CloudCompare read

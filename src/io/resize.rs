@@ -1,8 +1,8 @@
-//! CPU resizes of the pre- and post-processing (architecture §1, §2, §14, §20 E4).
+//! CPU resizes of the pre- and post-processing (docs/design.md#numerical-conventions).
 //!
 //! - [`resize_nearest`]: `src = min(floor(dst·in/out), in−1)` in exact integer arithmetic, the
 //!   index cv2's `INTER_NEAREST` (what TransCG and imgaug use) computes. PyTorch's `'nearest'`
-//!   computes the same product with a float32 scale and differs at some sizes (§20 E4:
+//!   computes the same product with a float32 scale and differs at some sizes (at
 //!   720→224, output row 154 reads row 494 in PyTorch, 495 here); at the protocol sizes
 //!   (224→126, 720×1280→240×320, →126×224, 360×640→224²) all three agree, which the tests
 //!   check index by index.
@@ -119,7 +119,7 @@ pub fn bilinear_taps(input: usize, output: usize) -> Vec<(usize, usize, f32)> {
 mod tests {
     use super::*;
 
-    /// PyTorch's `nearest` source index: float32 scale, float32 product, floor (§20 E4).
+    /// PyTorch's `nearest` source index: float32 scale, float32 product, floor.
     fn torch_nearest(dst: usize, input: usize, output: usize) -> usize {
         let scale = input as f32 / output as f32;
         ((dst as f32 * scale).floor() as usize).min(input - 1)
