@@ -7,7 +7,7 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use std::time::{Duration, Instant};
 
-/// M×K×N: the Swin-T shapes of issue 2 (qkv, fc1 and fc2 of stage 0, qkv of stage 1, fc1 of
+/// M×K×N: Swin-T shapes at 224×224 (qkv, fc1 and fc2 of stage 0, qkv of stage 1, fc1 of
 /// stage 2) and the square reference.
 pub const SHAPES: &[(usize, usize, usize)] = &[
     (3136, 96, 288),

@@ -1,6 +1,6 @@
 //! `cargo xtask synth`: a deterministic generator of synthetic tabletop RGB-D frames with
-//! transparent, specular and diffuse objects, written in the TransCG layout (architecture
-//! §14.2) that `dcirnet::eval::datasets::TransCgDataset` reads.
+//! transparent, specular and diffuse objects, written in the TransCG layout
+//! (docs/design.md#transcg) that `dcirnet::eval::datasets::TransCgDataset` reads.
 //!
 //! ```text
 //! cargo xtask synth --out DIR [--train N] [--test M] [--seed S] [--size WxH] [--overwrite] [--threads T]
