@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Independent checks of the DCIRNet PyTorch reference (dcirnet_ref) against the spec and against
+"""Independent checks of the DCIRNet PyTorch reference (dcirnet_ref) against docs/design.md and against
 timm / torchvision Swin-T.  Prints every measured number; exits non-zero on any failure.
 
     .venv-ref/bin/python xtask/reference/check_reference.py [--quick]
@@ -70,7 +70,7 @@ def randomize_(module: nn.Module, seed: int, rpb_std: float = 0.5) -> None:
 
 # ------------------------------------------------------------------------------------------------
 def check_param_counts():
-    section("parameter counts (architecture.md §9, §11)")
+    section("parameter counts (docs/design.md#compute)")
     spec = {
         "paper": {"backbone_rgb_branch": 27_520_698, "backbone_xyz_branch": 27_520_698,
                   "fusion_0": 60_596, "fusion_1": 213_236, "fusion_2": 794_996, "fusion_3": 3_064_436,
@@ -84,7 +84,7 @@ def check_param_counts():
         got = part_counts(m)
         got["fusion_sum"] = sum(got[f"fusion_{i}"] for i in range(4))
         for part, n in want.items():
-            check(got[part] == n, f"{name:5s} {part:32s} {got[part]:>12,d} (spec {n:,d})")
+            check(got[part] == n, f"{name:5s} {part:32s} {got[part]:>12,d} (expected {n:,d})")
     m = DcirNet(DcirConfig.micro())
     print(f"  info  micro total {count_parameters(m):,d}")
 
@@ -123,7 +123,7 @@ def check_config_and_names():
         "refine.cspn.convct.0.conv.conv.weight": (32, 35, 3, 3),
     }
     ok = all(k in sd and tuple(sd[k].shape) == s for k, s in spot.items())
-    check(ok, f"{len(spot)} spot-checked names/shapes of §9 present")
+    check(ok, f"{len(spot)} spot-checked state-dict names/shapes present")
     if not ok:
         for k, s in spot.items():
             print("     ", k, tuple(sd[k].shape) if k in sd else "MISSING", s)
@@ -161,7 +161,7 @@ def _report_stages(label, ours, theirs, norms, stages_assert, tol, dtype_name):
             else:
                 check(ea <= 1e-10 and en <= 1e-10, msg)
         else:
-            print("  info  " + msg + "  (not expected to match, §4.8/§20 E5)")
+            print("  info  " + msg + "  (not expected to match: docs/design.md#other-swin-implementations)")
 
 
 def check_timm(quick: bool):
@@ -171,7 +171,7 @@ def check_timm(quick: bool):
     tm = timm.create_model("swin_tiny_patch4_window7_224", pretrained=False, num_classes=0).eval()
     randomize_(tm, seed=1)
     ours = DcirNet(DcirConfig.paper()).backbone_rgb_branch.eval()
-    # load through the public loader (timm key naming, §4.8 downsample shift)
+    # load through the public loader (timm key naming, its downsample opens the next stage)
     wrapper = DcirNet(DcirConfig.paper())
     rep = load_backbone_weights(wrapper, tm.state_dict(), branches=("rgb",), verbose=False)
     ours = wrapper.backbone_rgb_branch.eval()
@@ -196,7 +196,7 @@ def check_timm(quick: bool):
                 b = _timm_features(tm, x.to(dt))
                 _report_stages(label, a, b, norms, stages_assert=(0, 1, 2), tol=1e-5, dtype_name=name)
     # timm with always_partition=True keeps window 7 / shift 3 on the 7x7 stage-3 grid, which is the
-    # SwinDRNet semantics of §4.2; at 224x224 there is no padding, so all four stages must agree.
+    # SwinDRNet semantics; at 224x224 there is no padding, so all four stages must agree.
     tm2 = timm.create_model("swin_tiny_patch4_window7_224", pretrained=False, num_classes=0,
                             always_partition=True).eval()
     tm2.load_state_dict(tm.state_dict())
@@ -205,7 +205,7 @@ def check_timm(quick: bool):
         with torch.no_grad():
             _report_stages("timm(always_partition) 224x224", ours(x.to(dt), normed=False),
                            _timm_features(tm2, x.to(dt)), norms, (0, 1, 2, 3), 1e-5, name)
-    # info only (§20 E5): timm rolls before padding, so at 240x320 it differs from SwinDRNet semantics
+    # info only: timm rolls before padding, so at 240x320 it differs from SwinDRNet semantics
     tm3 = timm.create_model("swin_tiny_patch4_window7_224", pretrained=False, num_classes=0,
                             img_size=(240, 320)).eval()
     tm3.load_state_dict(tm.state_dict())
@@ -253,7 +253,7 @@ def check_torchvision(quick: bool):
           f"torchvision weights map onto every backbone parameter ({len(mapped)} tensors)")
     idx_ok = all(torch.equal(tv.features[2 * i + 1][0].attn.relative_position_index.view(49, 49),
                              ours.layers[i].blocks[0].attn.relative_position_index) for i in range(4))
-    check(idx_ok, "torchvision relative_position_index equals ours (§4.4)")
+    check(idx_ok, "torchvision relative_position_index equals ours (docs/design.md#window-attention)")
     norms = [getattr(ours, f"norm{i}") for i in range(4)]
 
     def tv_feats(x):
@@ -278,7 +278,7 @@ def check_torchvision(quick: bool):
 
 # ------------------------------------------------------------------------------------------------
 def check_swin_semantics():
-    section("Swin semantics (§4.1-§4.6)")
+    section("Swin semantics (docs/design.md#swin-backbone)")
     m = shift_attention_mask(7, 7, 7, 3)
     lab = torch.zeros(7)
     lab[:4], lab[4:] = 1, 2
@@ -313,7 +313,7 @@ def check_swin_semantics():
 
 
 def check_resize_and_pool_formulas():
-    section("§1 bilinear resize and adaptive-avg-pool formulas vs PyTorch")
+    section("bilinear resize and adaptive-avg-pool formulas vs PyTorch")
     import math
 
     def bilinear_1d(n_in, n_out):
@@ -355,7 +355,7 @@ def check_resize_and_pool_formulas():
 
 
 def check_refine_and_fusion():
-    section("refinement and fusion sanity (§5, §7)")
+    section("refinement and fusion sanity (docs/design.md#cross-modal-fusion, #cspn-refinement)")
     torch.manual_seed(6)
     # LocalConv vs a naive loop with skipped out-of-image taps
     D = torch.rand(1, 1, 6, 9, dtype=torch.float64)
@@ -410,7 +410,7 @@ def check_refine_and_fusion():
 
 
 def check_folding():
-    section("BN folding and depth patch-embed fold (§1, §2, §5)")
+    section("BN folding and depth patch-embed fold")
     torch.manual_seed(8)
     m = DcirNet(DcirConfig.micro()).eval().double()
     randomize_(m, seed=9)
@@ -454,7 +454,7 @@ def check_folding():
 
 
 def check_loss():
-    section("loss (§13)")
+    section("loss (docs/design.md#training-loss)")
     torch.manual_seed(10)
     B, H, W = 2, 48, 64
     gt = 0.5 + torch.rand(B, 1, H, W, dtype=torch.float64)

@@ -4,7 +4,7 @@
     .venv-ref/bin/python xtask/reference/make_goldens.py [--out tests/golden] [--no-notes]
 
 Files:
-  tiny_weights.safetensors   tiny config (§11), seeded random weights that exercise every term
+  tiny_weights.safetensors   tiny config, seeded random weights that exercise every term
                              (BN stats, RPB std 0.5, non-zero gamma on the affinity heads' 2nd BN),
                              float tensors stored as float16, int64 buffers as int64; `dcirnet/1` format.
   tiny_{H}x{W}.safetensors   inputs `rgb` [1,3,H,W] (k/255) and `depth_raw` [1,1,H,W] (metres, holes = 0)

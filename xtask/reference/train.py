@@ -1,5 +1,5 @@
 """Trains a DCIRNet (the reference model of `dcirnet_ref`) on a TransCG-layout data set on the CPU
-and exports it to dcirnet safetensors (architecture.md §13 loss; recipe notes in NOTES.md §4).
+and exports it to dcirnet safetensors (loss: docs/design.md#training-loss; recipe: notes/training.md).
 
     python train.py --data DIR --out assets/dcirnet-tiny.safetensors --minutes 100
 
@@ -31,8 +31,8 @@ from dcirnet_ref.export import save_dcirnet_safetensors  # noqa: E402
 from dcirnet_ref.loss import dcirnet_loss, intrinsics_transcg  # noqa: E402
 from dcirnet_ref.model import DcirNet  # noqa: E402
 
-FRAME_H, FRAME_W = 240, 320          # the TransCG protocol size (§14.2)
-RANGE = (0.3, 1.5)                    # TransCG depth range (§2): raw outside is missing
+FRAME_H, FRAME_W = 240, 320          # the TransCG protocol size (docs/design.md#transcg)
+RANGE = (0.3, 1.5)                    # TransCG depth range: raw outside is missing
 
 
 # ----------------------------------------------------------------------------------------- data
@@ -41,7 +41,7 @@ def _png(path: Path) -> np.ndarray:
 
 
 def _nearest(a: np.ndarray, h: int, w: int) -> np.ndarray:
-    """Nearest resize with floor(i*src/dst) indices, as the engine's readers do (§1)."""
+    """Nearest resize with floor(i*src/dst) indices, as the engine's readers do (cv2's INTER_NEAREST)."""
     if a.shape[:2] == (h, w):
         return a
     rows = (np.arange(h) * a.shape[0]) // h
@@ -200,7 +200,7 @@ def save(model, opt, cfg, args, it, spent, rng, ckpt, test):
     extra = {"dcirnet.training": json.dumps({
         "data": "cargo xtask synth (TransCG layout)", "iterations": it, "minutes": round(spent / 60, 1),
         "crop": args.crop, "batch": args.batch, "lr": args.lr, "seed": args.seed,
-        "loss": "architecture.md §13 (TransCG masks)"}, separators=(",", ":"))}
+        "loss": "docs/design.md#training-loss (TransCG masks)"}, separators=(",", ":"))}
     export(model, cfg, args.out, extra)
     tmp = ckpt.with_name(ckpt.name + ".tmp")
     torch.save({"model": model.state_dict(), "opt": opt.state_dict(), "it": it, "spent": spent,

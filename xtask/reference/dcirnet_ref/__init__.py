@@ -1,4 +1,4 @@
-"""PyTorch reference of DCIRNet (architecture.md).  See xtask/reference/README.md."""
+"""PyTorch reference of DCIRNet (docs/design.md).  See xtask/reference/README.md."""
 from .config import CONFIG_KEY, FORMAT, DcirConfig
 from .model import DcirNet, count_parameters, part_counts
 

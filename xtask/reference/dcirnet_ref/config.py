@@ -1,4 +1,4 @@
-"""DCIRNet configuration (architecture.md §4, §6, §7, §11, §15 D7/D9).
+"""DCIRNet configuration (docs/design.md#configurations, #open-choices).
 
 The JSON form is the one stored in safetensors metadata under the key ``dcirnet.config``
 (next to ``format`` = ``dcirnet/1``).  Key order and spelling are part of the format.
@@ -29,7 +29,7 @@ FUSION_MODES = ("concat", "sum")
 
 @dataclass
 class DcirConfig:
-    # Swin backbone (§4)
+    # Swin backbone
     embed_dim: int = 96
     depths: List[int] = field(default_factory=lambda: [2, 2, 6, 2])
     num_heads: List[int] = field(default_factory=lambda: [3, 6, 12, 24])
@@ -38,15 +38,15 @@ class DcirConfig:
     mlp_ratio: int = 4
     patch_size: int = 4
     in_chans: int = 3
-    # UPerNet decoder (§6)
+    # UPerNet decoder
     decoder_channels: int = 512
     pool_scales: List[int] = field(default_factory=lambda: [1, 2, 3, 6])
-    # refinement (§7)
+    # refinement
     refine_channels: int = 32
     cspn_steps: int = 12
     cspn_kernels: List[int] = field(default_factory=lambda: [3, 5, 7])
-    # fusion (§5, D7, D9)
-    fusion_gate: str = "sigmoid"   # "sigmoid" (D7 choice) | "softmax" (softmax over the h*w positions)
+    # fusion (docs/design.md#open-choices)
+    fusion_gate: str = "sigmoid"   # "sigmoid" (default) | "softmax" (softmax over the h*w positions)
     fusion_mode: str = "concat"    # "concat" (CMX ChannelEmbed on 2C) | "sum" (R'+D', identity skip)
 
     def __post_init__(self):
@@ -84,12 +84,12 @@ class DcirConfig:
     # ------------------------------------------------------------------ presets
     @classmethod
     def paper(cls, **kw) -> "DcirConfig":
-        """Paper configuration: Swin-T, UPerNet 512, Cr 32 (§4, §6, §7)."""
+        """Paper configuration: Swin-T, UPerNet 512, Cr 32."""
         return cls(**kw)
 
     @classmethod
     def tiny(cls, **kw) -> "DcirConfig":
-        """CPU-trainable configuration of §11."""
+        """CPU-trainable configuration (docs/design.md#configurations)."""
         base = dict(embed_dim=32, depths=[2, 2, 2, 2], num_heads=[1, 2, 4, 8],
                     decoder_channels=64, refine_channels=16)
         base.update(kw)
@@ -97,7 +97,7 @@ class DcirConfig:
 
     @classmethod
     def micro(cls, **kw) -> "DcirConfig":
-        """Tiny widths with depths (1,1,2,1): unit tests only (§11)."""
+        """Tiny widths with depths (1,1,2,1): unit tests only."""
         base = dict(embed_dim=32, depths=[1, 1, 2, 1], num_heads=[1, 2, 4, 8],
                     decoder_channels=64, refine_channels=16)
         base.update(kw)

@@ -1,4 +1,4 @@
-"""UPerNet decoder, SwinDRNet `UPerHead` with num_classes=1 (architecture.md §6, D12)."""
+"""UPerNet decoder, SwinDRNet `UPerHead` with num_classes=1 (docs/design.md#upernet-decoder)."""
 from __future__ import annotations
 
 from typing import List, Sequence, Tuple
@@ -9,7 +9,7 @@ import torch.nn.functional as F
 
 
 def resize(x: torch.Tensor, size) -> torch.Tensor:
-    """Bilinear, align_corners=False, explicit output size (§1)."""
+    """Bilinear, align_corners=False, explicit output size (docs/design.md#numerical-conventions)."""
     return F.interpolate(x, size=tuple(int(s) for s in size), mode="bilinear", align_corners=False)
 
 

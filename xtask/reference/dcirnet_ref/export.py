@@ -1,6 +1,6 @@
-"""Export DCIRNet weights to safetensors, and load Swin backbone checkpoints (architecture.md §4.7).
+"""Export DCIRNet weights to safetensors, and load Swin backbone checkpoints (docs/design.md#weights-format).
 
-File format `dcirnet/1`: every state-dict entry is a tensor under its PyTorch name (§9/§11);
+File format `dcirnet/1`: every state-dict entry is a tensor under its PyTorch name;
 metadata holds `format` = "dcirnet/1" and `dcirnet.config` = DcirConfig.to_json(), and, when the
 training size is known (`net_size`, `--net-size H W`), `dcirnet.net_size` = {"height":H,"width":W}:
 the size the engine runs the model at by default.
@@ -150,7 +150,7 @@ def _swin_keys_to_ours(sd: Mapping[str, torch.Tensor]) -> Tuple[Dict[str, torch.
     out = {}
     for k, v in sd.items():
         m = _TIMM_DOWN.match(k)
-        if m:   # timm's downsample opens stage i+1; ours closes stage i (§4.8)
+        if m:   # timm's downsample opens stage i+1; ours closes stage i
             k = f"layers.{int(m.group(1)) - 1}.downsample.{m.group(2)}"
         out[k] = v
     return out, "timm"
@@ -159,7 +159,7 @@ def _swin_keys_to_ours(sd: Mapping[str, torch.Tensor]) -> Tuple[Dict[str, torch.
 def load_backbone_weights(model: DcirNet, state_dict: Mapping[str, torch.Tensor],
                           branches: Iterable[str] = ("rgb", "xyz"), verbose: bool = True) -> Dict[str, list]:
     """Loads ImageNet Swin (official `model` dict, or timm naming) or SwinDRNet
-    (`backbone_rgb_branch.*` / `backbone_xyz_branch.*`) weights by name where shapes match (§4.7).
+    (`backbone_rgb_branch.*` / `backbone_xyz_branch.*`) weights by name where shapes match.
 
     ImageNet weights go into every branch in `branches` (the depth branch gets the RGB-trained
     weights).  SwinDRNet weights go branch to branch.  Returns {'loaded', 'skipped', 'missing'}:
@@ -196,14 +196,14 @@ def load_backbone_weights(model: DcirNet, state_dict: Mapping[str, torch.Tensor]
                     skipped.append((pre + k, f"shape {tuple(v.shape)} != {tuple(dst[k].shape)}"))
                     continue
                 if k.endswith("relative_position_index") and not torch.equal(dst[k], v.to(dst[k].dtype)):
-                    skipped.append((pre + k, "relative_position_index differs from §4.4"))
+                    skipped.append((pre + k, "relative_position_index differs from ours"))
                     continue
                 dst[k].copy_(v.to(dst[k].dtype))
                 loaded.append(pre + k)
                 used.add(k)
         branch.load_state_dict(dst)
     done = set(loaded)
-    # relative_position_index is a fixed buffer (§4.4), equal whether loaded or not: not reported
+    # relative_position_index is a fixed buffer, equal whether loaded or not: not reported
     missing = [pre + k for pre in targets for k in getattr(model, pre.rstrip(".")).state_dict()
                if pre + k not in done and not k.endswith("relative_position_index")]
     report = {"source": src_kind, "loaded": loaded, "skipped": skipped, "missing": missing}

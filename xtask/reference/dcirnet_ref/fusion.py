@@ -1,4 +1,4 @@
-"""Cross-modal fusion module CMFM (architecture.md §5, paper eqs. 1-5; D5-D10).
+"""Cross-modal fusion module CMFM (paper eqs. 1-5; docs/design.md#cross-modal-fusion).
 
 Eqs. 1-4 are DEYOLO's DEPA spatial gating, eq. 5 is CMX's ChannelEmbed.
 """
@@ -25,7 +25,7 @@ class ChannelEmbed(nn.Module):
     """CMX ChannelEmbed with reduction 1 (eq. 5).
 
     mode "concat": input X = cat[R', D'] (2C), skip = `residual` Conv1x1 2C->C (no bias).
-    mode "sum":    input X = R' + D' (C), identity skip, no `residual` weight (D9 fallback).
+    mode "sum":    input X = R' + D' (C), identity skip, no `residual` weight (the fallback reading).
     """
 
     def __init__(self, channels: int, mode: str = "concat"):
@@ -50,7 +50,7 @@ class ChannelEmbed(nn.Module):
 
 
 def spatial_softmax(x: torch.Tensor) -> torch.Tensor:
-    """Softmax over the h*w positions of each (batch, channel) map (the literal eq. 3, D7)."""
+    """Softmax over the h*w positions of each (batch, channel) map (the literal reading of eq. 3)."""
     B, C, H, W = x.shape
     return x.reshape(B, C, H * W).softmax(dim=-1).reshape(B, C, H, W)
 

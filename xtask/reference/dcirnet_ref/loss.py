@@ -1,4 +1,4 @@
-"""Training loss (architecture.md §13, D17, D18): SwinDRNet's depth + normal + gradient loss on both
+"""Training loss (docs/design.md#training-loss): SwinDRNet's depth + normal + gradient loss on both
 outputs, object / background regions weighted 1.0 / 0.4.
 
     l(P)  = 1.0*|P-G| + 0.1*mean_xyz|N(P)-N(G)| + 0.6*(|SxP-SxG| + |SyP-SyG|)
@@ -6,7 +6,7 @@ outputs, object / background regions weighted 1.0 / 0.4.
 
 Validity: DREDS has dense GT (valid=None, V = 1).  TransCG passes `valid` = (GT >= 0.01); the depth term
 uses V and the normal/gradient terms use the 3x3 erosion of V (holes in GT would give huge normals and
-gradients).  Each term is averaged over its own mask (region x validity), which is the §13 formula
+gradients).  Each term is averaged over its own mask (region x validity), which is the formula above
 exactly when V = 1.  A term whose denominator is 0 is dropped (SwinDRNet would give NaN).
 """
 from __future__ import annotations

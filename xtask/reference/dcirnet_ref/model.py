@@ -1,4 +1,4 @@
-"""DCIRNet top level (architecture.md §0, §3).  Attribute names give the state-dict names of §9/§11."""
+"""DCIRNet top level (docs/design.md#overview).  Attribute names give the state-dict names."""
 from __future__ import annotations
 
 from typing import Dict
@@ -36,7 +36,7 @@ class DcirNet(nn.Module):
         self._init_refine()
 
     def _init_refine(self):
-        # BP-Net: gamma of each affinity head's second BN starts at 0 -> K = identity (§7.3, D24)
+        # BP-Net: gamma of each affinity head's second BN starts at 0 -> K = identity
         for k in self.cfg.cspn_kernels:
             head = getattr(self.refine.cspn, f"weight{k}x{k}")
             nn.init.zeros_(head.conv[1].conv.bn.weight)

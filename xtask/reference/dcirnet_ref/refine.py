@@ -1,6 +1,6 @@
-"""Depth refinement: full-resolution neck + CSPN++ in BP-Net's form (architecture.md §7, D13-D16).
+"""Depth refinement: full-resolution neck + CSPN++ in BP-Net's form (docs/design.md#cspn-refinement).
 
-Propagation (§7.3), per kernel size k with its own state D_k, t = 1..T:
+Propagation, per kernel size k with its own state D_k, t = 1..T:
     D_k <- (1 - phi_k) * LocalConv(D_k, K_k) + phi_k * depth_raw
 M = sum_k beta_k D_k after T//2 steps, L = the same after T steps, Hs = [D0, M, L],
 alpha = convct([G, Hs]), D_ref = sum_t alpha_t Hs_t.
@@ -108,7 +108,7 @@ class CSPN(nn.Module):
 
 
 class Refine(nn.Module):
-    """`refine`: neck (D13) then CSPN."""
+    """`refine`: neck (docs/design.md#neck) then CSPN."""
 
     def __init__(self, decoder_channels: int, channels: int = 32, steps: int = 12,
                  kernels: Sequence[int] = (3, 5, 7)):

@@ -1,14 +1,14 @@
-"""Swin-T backbone, SwinDRNet segmentation style (architecture.md §4).
+"""Swin-T backbone, SwinDRNet segmentation style (docs/design.md#swin-backbone).
 
-Semantics that differ from classification Swin / timm (§4.8, §17):
-  * the image is zero-padded to a multiple of the patch size on the right/bottom (§4.1);
+Semantics that differ from classification Swin / timm (docs/design.md#other-swin-implementations):
+  * the image is zero-padded to a multiple of the patch size on the right/bottom;
   * inside a block, LN1 runs first and the token grid is then zero-padded to a multiple of the
-    window (§4.3), so padded tokens are exact zeros and act as keys with K = b_k, V = b_v;
+    window, so padded tokens are exact zeros and act as keys with K = b_k, V = b_v;
     they are never masked for being padding;
   * odd blocks are ALWAYS shifted by ``shift_size`` and masked, even when the padded grid is a
-    single 7x7 window (§4.2, §4.5); the window is never clipped;
-  * the shift mask (-100) comes from region labels of the padded (Hp, Wp) grid (§4.5);
-  * patch merging zero-pads odd grids (§4.6) and consumes the un-normed tokens;
+    single 7x7 window; the window is never clipped;
+  * the shift mask (-100) comes from region labels of the padded (Hp, Wp) grid;
+  * patch merging zero-pads odd grids and consumes the un-normed tokens;
   * each stage output goes through its own LayerNorm ``norm{i}`` on the unpadded tokens.
 """
 from __future__ import annotations
@@ -40,7 +40,7 @@ def window_reverse(windows: torch.Tensor, ws: int, H: int, W: int) -> torch.Tens
 
 
 def relative_position_index(ws: int) -> torch.Tensor:
-    """idx(a, b) = (ya - yb + ws-1) * (2ws-1) + (xa - xb + ws-1)   (§4.4), int64 [ws², ws²]."""
+    """idx(a, b) = (ya - yb + ws-1) * (2ws-1) + (xa - xb + ws-1), int64 [ws², ws²]."""
     coords = torch.stack(torch.meshgrid(torch.arange(ws), torch.arange(ws), indexing="ij"))
     flat = coords.flatten(1)                                   # [2, ws²]
     rel = (flat[:, :, None] - flat[:, None, :]).permute(1, 2, 0)  # [ws², ws², 2]
@@ -50,7 +50,7 @@ def relative_position_index(ws: int) -> torch.Tensor:
 
 def shift_attention_mask(Hp: int, Wp: int, ws: int, shift: int,
                          device=None, dtype=torch.float32) -> torch.Tensor:
-    """Mask [nW, ws², ws²] of 0 / -100 from region labels of the padded grid (§4.5)."""
+    """Mask [nW, ws², ws²] of 0 / -100 from region labels of the padded grid."""
     img = torch.zeros(1, Hp, Wp, 1, device=device, dtype=dtype)
     slices = (slice(0, -ws), slice(-ws, -shift), slice(-shift, None))
     cnt = 0
@@ -75,7 +75,7 @@ class Mlp(nn.Module):
 
 
 class WindowAttention(nn.Module):
-    """W-MSA with relative position bias (§4.3, §4.4)."""
+    """W-MSA with relative position bias."""
 
     def __init__(self, dim: int, window_size: int, num_heads: int):
         super().__init__()
@@ -148,7 +148,7 @@ class SwinTransformerBlock(nn.Module):
 
 
 class PatchMerging(nn.Module):
-    """2x2 gather (order (0,0),(1,0),(0,1),(1,1)) -> LN(4C) -> Linear 4C->2C, no bias (§4.6)."""
+    """2x2 gather (order (0,0),(1,0),(0,1),(1,1)) -> LN(4C) -> Linear 4C->2C, no bias."""
 
     def __init__(self, dim: int):
         super().__init__()
@@ -218,7 +218,7 @@ class PatchEmbed(nn.Module):
 
 
 class SwinTransformer(nn.Module):
-    """`backbone_rgb_branch` / `backbone_xyz_branch` (§4, state dict §9.1)."""
+    """`backbone_rgb_branch` / `backbone_xyz_branch` (docs/design.md#configurations)."""
 
     def __init__(self, embed_dim=96, depths=(2, 2, 6, 2), num_heads=(3, 6, 12, 24),
                  window_size=7, shift_size=3, mlp_ratio=4, patch_size=4, in_chans=3):
