@@ -1,17 +1,27 @@
 //! # dcirnet
 //!
 //! DCIRNet depth completion for transparent and reflective objects, run on any GPU through
-//! wgpu and WGSL compute shaders.
+//! wgpu and WGSL compute shaders. The design (the network as built, the kernel profiles, the
+//! shader system, the graph and its memory plan, the evaluation protocols, the weights format)
+//! is in `docs/design.md`; comments cite its sections as `docs/design.md#<section>`.
 //!
 //! The crate is layered as the network is run:
+//! - [`error`]: the crate's [`Error`] and [`Result`];
 //! - [`context`]: adapter and device, the kernel profile, the pipeline cache;
 //! - [`shader`]: WGSL sources, snippets and variants (validated by naga);
 //! - [`graph`]: tensors, nodes, the memory plan and the recordable [`graph::PreparedGraph`];
-//! - [`ops`]: the kernels, one family per file; [`cpu`]: their CPU oracles;
+//! - [`ops`]: the kernels, one family per file, each adding graph nodes;
+//! - [`cpu`]: the CPU oracles of the kernels (f64, for the tests);
+//! - [`model`]: the network: configuration, weights, backbone, fusion, decoder, refinement;
+//! - [`net_size`]: the size the network runs at for a frame, reduced to fit a device's limits;
+//! - [`completer`]: [`DepthCompleter`], the network prepared for one frame size (embedding and
+//!   blocking use);
 //! - [`io`]: depth maps, images, resizes, previews, point clouds, atomic writes;
 //! - [`eval`]: the DREDS and TransCG metrics and dataset readers;
 //! - [`warning`]: what a result carries when its input was degenerate;
 //! - [`testing`]: the mutation fuzzer of the loaders (for the test suite and `cargo xtask fuzz`).
+//!
+//! The command line (`src/main.rs`, `src/cli/`) is the binary's, on top of all of these.
 
 pub mod completer;
 pub mod context;
