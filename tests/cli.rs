@@ -568,7 +568,7 @@ fn ply_without_intrinsics_fails_before_any_output() {
         &rgb,
         &depth,
         &["--ply", ply.to_str().unwrap()],
-        &["--ply needs intrinsics"],
+        &["invalid argument --ply: needs intrinsics"],
     );
     // A preview into a missing directory: refused before the network runs.
     let dir2 = dir.path().join("nowhere/p.png");

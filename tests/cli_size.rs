@@ -231,8 +231,21 @@ fn bad_shards_are_one_line_errors() {
     let (rgb, depth) = (r.join("a.png"), d.join("a.png"));
     let mut args = complete_args(&rgb, &depth, &one);
     args.extend(["--shard", "1/2"].map(OsStr::new));
-    assert_one_line_error(&run(&args), &["--shard splits a batch"]);
+    assert_one_line_error(&run(&args), &["invalid argument --shard: splits a batch"]);
     assert!(!one.exists());
+}
+
+/// An empty `--size` is an argument error, caught before any work, not a shape error.
+#[test]
+fn an_empty_size_is_an_argument_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rgb, depth, out) = (sample("rgb.png"), sample("depth.png"), dir.path().join("out.exr"));
+    let mut args = complete_args(&rgb, &depth, &out);
+    args.extend(["--size", "0", "10"].map(OsStr::new));
+    let o = run(&args);
+    assert_one_line_error(&o, &["invalid argument --size: 0 10 is empty"]);
+    assert!(!stderr(&o).contains("invalid shape"), "{}", stderr(&o));
+    assert!(!out.exists());
 }
 
 /// A size asked for keeps the default out: the bundled model at `--size 120 160`.

@@ -17,6 +17,42 @@ fn golden_weights_match_the_tiny_schema() {
         .unwrap();
 }
 
+/// A file's tensor names and shapes, without the buffers the engine ignores.
+fn stored_schema(store: &WeightStore) -> BTreeMap<String, Vec<usize>> {
+    store
+        .names()
+        .filter(|n| !schema::is_ignored_buffer(n))
+        .map(|n| (n.to_string(), store.shape(n).unwrap().to_vec()))
+        .collect()
+}
+
+/// The names and shapes on disk never change. The paper configuration's schema is the committed
+/// `tests/golden/paper_schema.json` (which `xtask/reference/check_reference.py` checks the
+/// PyTorch reference's state dict against), its sum-mode variant the same without the residual
+/// projections, and the tiny schema is exactly what the bundled model and the golden weights
+/// (both written by the reference) hold.
+#[test]
+fn the_schema_is_the_names_and_shapes_on_disk() {
+    let committed: BTreeMap<String, Vec<usize>> =
+        serde_json::from_str(include_str!("golden/paper_schema.json")).unwrap();
+    assert_eq!(committed.len(), 702);
+    assert_eq!(schema::model(&DcirConfig::paper()), committed);
+    let sum = DcirConfig {
+        fusion_mode: dcirnet::model::FusionMode::Sum,
+        ..DcirConfig::paper()
+    };
+    let without_residual: BTreeMap<String, Vec<usize>> = committed
+        .into_iter()
+        .filter(|(n, _)| !n.ends_with(".channel_emb.residual.weight"))
+        .collect();
+    assert_eq!(schema::model(&sum), without_residual);
+
+    let tiny = schema::model(&DcirConfig::tiny());
+    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors");
+    assert_eq!(stored_schema(&WeightStore::open(&bundled).unwrap()), tiny);
+    assert_eq!(stored_schema(&common::golden::weights()), tiny);
+}
+
 #[test]
 fn mismatches_are_all_listed() {
     let cfg = DcirConfig::tiny();

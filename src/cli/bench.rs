@@ -94,9 +94,7 @@ pub fn bench(args: &BenchArgs) -> Result<String> {
     if args.runs == 0 {
         return Err(Error::argument("--runs", "must be at least 1"));
     }
-    if h == 0 || w == 0 {
-        return Err(Error::argument("--size", format!("{h} {w} is empty")));
-    }
+    crate::cli::check_size((h, w))?;
     let path = weights_path(args.weights)?;
     let t = Instant::now();
     let net = DcirNet::open(&path)?;

@@ -39,10 +39,10 @@ impl CameraSpec {
         Ok(match (camera, file) {
             (Some(&[fx, fy, cx, cy]), _) => Some(CameraSpec::PerFrame([fx, fy, cx, cy])),
             (Some(v), _) => {
-                return Err(Error::Shape(format!(
-                    "--camera takes 4 values (FX FY CX CY), got {}",
-                    v.len()
-                )))
+                return Err(Error::argument(
+                    "--camera",
+                    format!("takes 4 values (FX FY CX CY), got {}", v.len()),
+                ))
             }
             (None, Some(p)) => Some(CameraSpec::File {
                 path: p.to_path_buf(),
@@ -58,8 +58,7 @@ impl CameraSpec {
             CameraSpec::PerFrame(k) => Intrinsics::from_pixels(*k, width, height),
             CameraSpec::File { intrinsics, .. } => intrinsics.scaled_to(width, height),
         };
-        k.validate()
-            .map_err(|e| Error::Shape(format!("--camera: {e}")))?;
+        k.validate().map_err(|e| Error::argument("--camera", e))?;
         Ok(k)
     }
 }
@@ -177,27 +176,32 @@ impl FrameFiles {
 /// scale and network size make sense.
 pub fn check_args(args: &CompleteArgs) -> Result<()> {
     if args.ply.is_some() && args.camera.is_none() {
-        return Err(Error::Shape(
-            "--ply needs intrinsics (--camera FX FY CX CY or --intrinsics FILE)".into(),
+        return Err(Error::argument(
+            "--ply",
+            "needs intrinsics (--camera FX FY CX CY or --intrinsics FILE)",
         ));
     }
     let r = args.depth_range;
     if !(r.min.is_finite() && r.max.is_finite() && r.min >= 0.0 && r.min <= r.max) {
-        return Err(Error::Shape(format!(
-            "--depth-range must be 0 ≤ MIN ≤ MAX (finite metres), got {} {}",
-            r.min, r.max
-        )));
+        return Err(Error::argument(
+            "--depth-range",
+            format!(
+                "must be 0 ≤ MIN ≤ MAX (finite metres), got {} {}",
+                r.min, r.max
+            ),
+        ));
     }
-    if let Some((h, w)) = args.size {
-        if h == 0 || w == 0 {
-            return Err(Error::Shape(format!("--size {h} {w} is empty")));
-        }
+    if let Some(size) = args.size {
+        crate::cli::check_size(size)?;
     }
     if !(args.depth_scale.is_finite() && args.depth_scale > 0.0) {
-        return Err(Error::Shape(format!(
-            "--depth-scale must be a positive number of units per metre, got {}",
-            args.depth_scale
-        )));
+        return Err(Error::argument(
+            "--depth-scale",
+            format!(
+                "must be a positive number of units per metre, got {}",
+                args.depth_scale
+            ),
+        ));
     }
     Ok(())
 }
@@ -208,10 +212,13 @@ pub fn depth_format(args: &CompleteArgs, kind: DepthOutKind) -> Result<DepthOutF
         (Some(channel), DepthOutKind::Exr) => Ok(DepthOutFormat::Exr {
             channel: channel.to_string(),
         }),
-        (Some(_), other) => Err(Error::Shape(format!(
-            "--exr-channel applies to EXR output, but the depth output is .{}",
-            other.extension()
-        ))),
+        (Some(_), other) => Err(Error::argument(
+            "--exr-channel",
+            format!(
+                "applies to EXR output, but the depth output is .{}",
+                other.extension()
+            ),
+        )),
         (None, kind) => Ok(DepthOutFormat::of_kind(kind, args.depth_scale)),
     }
 }
@@ -280,8 +287,9 @@ pub fn complete(args: &CompleteArgs) -> Result<Outcome> {
         crate::cli::pairing::is_batch_input(args.depth),
     );
     match (rgb_batch, depth_batch) {
-        (false, false) if args.shard.is_some() => Err(Error::Shape(
-            "--shard splits a batch; --rgb and --depth name one frame's files".into(),
+        (false, false) if args.shard.is_some() => Err(Error::argument(
+            "--shard",
+            "splits a batch; --rgb and --depth name one frame's files",
         )),
         (false, false) => complete_one(args),
         (true, true) => crate::cli::batch::complete_batch(args),

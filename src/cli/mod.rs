@@ -11,3 +11,13 @@ pub mod progress;
 pub mod runner;
 pub mod serve;
 pub mod shard;
+
+use dcirnet::{Error, Result};
+
+/// Checks a `--size H W` argument: both sides at least 1.
+pub fn check_size((h, w): (usize, usize)) -> Result<()> {
+    if h == 0 || w == 0 {
+        return Err(Error::argument("--size", format!("{h} {w} is empty")));
+    }
+    Ok(())
+}

@@ -17,9 +17,12 @@ impl Shard {
     /// Parses `K/N`: whole numbers with 1 ≤ K ≤ N.
     pub fn parse(text: &str) -> Result<Self> {
         let bad = |why: &str| {
-            Error::Shape(format!(
-                "--shard {text:?}: {why}; expected K/N with 1 ≤ K ≤ N (shards are numbered from 1), e.g. --shard 1/4"
-            ))
+            Error::argument(
+                format!("--shard {text:?}"),
+                format!(
+                    "{why}; expected K/N with 1 ≤ K ≤ N (shards are numbered from 1), e.g. --shard 1/4"
+                ),
+            )
         };
         let (k, n) = text.split_once('/').ok_or_else(|| bad("no '/'"))?;
         let number = |s: &str| {

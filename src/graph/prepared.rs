@@ -104,6 +104,253 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
     Ok(())
 }
 
+/// The buffers of a graph's tensors and where each tensor lives in them: the memory plan's
+/// shared slots for intermediates, a buffer of their own for inputs and outputs, and the weights
+/// packed into chunks and uploaded.
+fn allocate_tensors(
+    device: &wgpu::Device,
+    limits: &wgpu::Limits,
+    plan: &MemoryPlan,
+    tensors: &[TensorInfo],
+    label: &str,
+) -> Result<(Vec<wgpu::Buffer>, Vec<Option<Location>>)> {
+    let usage =
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST;
+    let mut buffers = Vec::new();
+    let mut locations = vec![None; tensors.len()];
+
+    // Shared intermediate slots.
+    let slot_base = buffers.len();
+    for (i, &bytes) in plan.slot_bytes.iter().enumerate() {
+        buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(&format!("{label}/slot{i}")),
+            size: bytes,
+            usage,
+            mapped_at_creation: false,
+        }));
+    }
+    // Inputs and outputs get buffers of their own; weights are packed into chunks.
+    let mut weights = Vec::new();
+    for (t, info) in tensors.iter().enumerate() {
+        let size = padded(info.bytes());
+        match &info.kind {
+            TensorKind::Intermediate if !info.is_output => {
+                let slot = plan.slot_of[t].expect("planned");
+                locations[t] = Some(Location {
+                    buffer: slot_base + slot,
+                    offset: 0,
+                    size,
+                });
+            }
+            TensorKind::Input | TensorKind::Intermediate => {
+                buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(&format!("{label}/{}", info.name)),
+                    size,
+                    usage,
+                    mapped_at_creation: false,
+                }));
+                locations[t] = Some(Location {
+                    buffer: buffers.len() - 1,
+                    offset: 0,
+                    size,
+                });
+            }
+            TensorKind::Weight(_) => weights.push((t, size)),
+        }
+    }
+    let (chunks, chunk_fill) = weight_chunks(limits, &weights);
+    for (c, members) in chunks.iter().enumerate() {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(&format!("{label}/weights{c}")),
+            size: chunk_fill[c],
+            usage,
+            mapped_at_creation: true,
+        });
+        {
+            let mut view = buffer
+                .slice(..)
+                .get_mapped_range_mut()
+                .map_err(|e| Error::Gpu {
+                    action: "mapping the weight buffer".into(),
+                    reason: e.to_string(),
+                })?;
+            for &(t, off) in members {
+                if let TensorKind::Weight(data) = &tensors[t].kind {
+                    let src: &[u8] = bytemuck::cast_slice(data.as_slice());
+                    view.slice(off as usize..off as usize + src.len())
+                        .copy_from_slice(src);
+                }
+                locations[t] = Some(Location {
+                    buffer: buffers.len(),
+                    offset: off,
+                    size: padded(tensors[t].bytes()),
+                });
+            }
+        }
+        buffer.unmap();
+        buffers.push(buffer);
+    }
+    Ok((buffers, locations))
+}
+
+/// Packs the `weights` (tensor, padded size) in order into chunks of at most [`WEIGHT_CHUNK`]
+/// bytes (or one binding, when the device allows more), each weight at the device's storage
+/// offset alignment: per chunk its members (tensor, offset) and its filled size.
+fn weight_chunks(
+    limits: &wgpu::Limits,
+    weights: &[(usize, u64)],
+) -> (Vec<Vec<(usize, u64)>>, Vec<u64>) {
+    let align = (limits.min_storage_buffer_offset_alignment as u64).max(256);
+    let max_binding = limits.max_storage_buffer_binding_size;
+    let chunk_limit = WEIGHT_CHUNK
+        .min(limits.max_buffer_size)
+        .max(max_binding.min(limits.max_buffer_size));
+    let mut chunks: Vec<Vec<(usize, u64)>> = Vec::new();
+    let mut chunk_fill: Vec<u64> = Vec::new();
+    for &(t, size) in weights {
+        let at = chunk_fill.last().map(|&f| align_up(f, align));
+        match at {
+            Some(off) if off + size <= chunk_limit => {
+                chunks.last_mut().unwrap().push((t, off));
+                *chunk_fill.last_mut().unwrap() = off + size;
+            }
+            _ => {
+                chunks.push(vec![(t, 0)]);
+                chunk_fill.push(size);
+            }
+        }
+    }
+    (chunks, chunk_fill)
+}
+
+/// The parameter blocks of every dispatch, in one uniform buffer.
+struct ParamBuffer {
+    buffer: wgpu::Buffer,
+    /// Bytes per dispatch: [`PARAM_SLOT`], or the device's offset alignment if larger.
+    slot: u64,
+}
+
+/// Uploads the parameters of `all` dispatches, one slot each, in order.
+fn upload_params(
+    device: &wgpu::Device,
+    limits: &wgpu::Limits,
+    all: &[(usize, &super::Dispatch)],
+    label: &str,
+) -> Result<ParamBuffer> {
+    let ualign = align_up(
+        PARAM_SLOT,
+        limits.min_uniform_buffer_offset_alignment as u64,
+    );
+    let mut uniform_bytes = vec![0u8; (all.len().max(1) as u64 * ualign) as usize];
+    for (i, (_, d)) in all.iter().enumerate() {
+        if d.params.len() * 4 > ualign as usize {
+            return Err(Error::Shape(format!(
+                "kernel {} has {} parameter words, over the slot size",
+                d.kernel,
+                d.params.len()
+            )));
+        }
+        let at = i * ualign as usize;
+        uniform_bytes[at..at + d.params.len() * 4].copy_from_slice(bytemuck::cast_slice(&d.params));
+    }
+    let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(&format!("{label}/params")),
+        size: uniform_bytes.len() as u64,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: true,
+    });
+    uniforms
+        .slice(..)
+        .get_mapped_range_mut()
+        .map_err(|e| Error::Gpu {
+            action: "mapping the parameter buffer".into(),
+            reason: e.to_string(),
+        })?
+        .copy_from_slice(&uniform_bytes);
+    uniforms.unmap();
+    Ok(ParamBuffer {
+        buffer: uniforms,
+        slot: ualign,
+    })
+}
+
+/// Every dispatch with its pipeline and bind group, the per-node reports, and how many distinct
+/// pipelines they use.
+struct BoundDispatches {
+    dispatches: Vec<PreparedDispatch>,
+    nodes: Vec<NodeReport>,
+    pipeline_count: usize,
+}
+
+/// Builds (or reuses) each dispatch's pipeline and binds its parameter slot and tensors, node by
+/// node in `order`.
+fn bind_dispatches(
+    ctx: &GpuContext,
+    graph: &Graph,
+    order: &[usize],
+    params: &ParamBuffer,
+    buffers: &[wgpu::Buffer],
+    locations: &[Option<Location>],
+) -> Result<BoundDispatches> {
+    let device = ctx.device();
+    let mut dispatches = Vec::new();
+    let mut nodes = Vec::with_capacity(order.len());
+    let mut keys = std::collections::BTreeSet::new();
+    for &ni in order {
+        let node = &graph.nodes()[ni];
+        let start = dispatches.len();
+        for d in &node.dispatches {
+            let i = dispatches.len();
+            let signature = d.signature();
+            let pipeline = ctx.pipelines().get(device, &d.kernel, &signature)?;
+            keys.insert((d.kernel.clone(), signature));
+            let mut entries = vec![wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &params.buffer,
+                    offset: i as u64 * params.slot,
+                    size: NonZeroU64::new(padded((d.params.len() * 4).max(16) as u64)),
+                }),
+            }];
+            for b in &d.bindings {
+                let loc = locations[b.tensor.0].expect("every tensor has a location");
+                entries.push(wgpu::BindGroupEntry {
+                    binding: b.slot,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &buffers[loc.buffer],
+                        offset: loc.offset,
+                        size: NonZeroU64::new(loc.size),
+                    }),
+                });
+            }
+            let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some(&node.label),
+                layout: &pipeline.layout,
+                entries: &entries,
+            });
+            dispatches.push(PreparedDispatch {
+                pipeline,
+                bind_group,
+                workgroups: d.workgroups,
+                kernel: d.kernel.clone(),
+                signature: d.signature(),
+                params: d.params.clone(),
+            });
+        }
+        nodes.push(NodeReport {
+            label: node.label.clone(),
+            stage: node.stage.clone(),
+            flops: node.flops,
+            dispatches: start..dispatches.len(),
+        });
+    }
+    Ok(BoundDispatches {
+        dispatches,
+        nodes,
+        pipeline_count: keys.len(),
+    })
+}
+
 impl PreparedGraph {
     /// Plans memory, uploads weights and builds pipelines and bind groups for `graph` on `ctx`.
     /// Fails with a clear error (never a panic) when a tensor or dispatch passes a device limit.
@@ -114,195 +361,18 @@ impl PreparedGraph {
         let order = graph.topological_order()?;
         let plan = MemoryPlan::new(graph, &order);
         let tensors = graph.tensors();
-        let max_binding = limits.max_storage_buffer_binding_size;
 
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let usage = wgpu::BufferUsages::STORAGE
-            | wgpu::BufferUsages::COPY_SRC
-            | wgpu::BufferUsages::COPY_DST;
-        let mut buffers = Vec::new();
-        let mut locations = vec![None; tensors.len()];
-
-        // Shared intermediate slots.
-        let slot_base = buffers.len();
-        for (i, &bytes) in plan.slot_bytes.iter().enumerate() {
-            buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(&format!("{label}/slot{i}")),
-                size: bytes,
-                usage,
-                mapped_at_creation: false,
-            }));
-        }
-        // Inputs and outputs get buffers of their own; weights are packed into chunks.
-        let align = (limits.min_storage_buffer_offset_alignment as u64).max(256);
-        let chunk_limit = WEIGHT_CHUNK
-            .min(limits.max_buffer_size)
-            .max(max_binding.min(limits.max_buffer_size));
-        let mut chunks: Vec<Vec<(usize, u64)>> = Vec::new();
-        let mut chunk_fill: Vec<u64> = Vec::new();
-        for (t, info) in tensors.iter().enumerate() {
-            let size = padded(info.bytes());
-            match &info.kind {
-                TensorKind::Intermediate if !info.is_output => {
-                    let slot = plan.slot_of[t].expect("planned");
-                    locations[t] = Some(Location {
-                        buffer: slot_base + slot,
-                        offset: 0,
-                        size,
-                    });
-                }
-                TensorKind::Input | TensorKind::Intermediate => {
-                    buffers.push(device.create_buffer(&wgpu::BufferDescriptor {
-                        label: Some(&format!("{label}/{}", info.name)),
-                        size,
-                        usage,
-                        mapped_at_creation: false,
-                    }));
-                    locations[t] = Some(Location {
-                        buffer: buffers.len() - 1,
-                        offset: 0,
-                        size,
-                    });
-                }
-                TensorKind::Weight(_) => {
-                    let at = chunk_fill.last().map(|&f| align_up(f, align));
-                    match at {
-                        Some(off) if off + size <= chunk_limit => {
-                            chunks.last_mut().unwrap().push((t, off));
-                            *chunk_fill.last_mut().unwrap() = off + size;
-                        }
-                        _ => {
-                            chunks.push(vec![(t, 0)]);
-                            chunk_fill.push(size);
-                        }
-                    }
-                }
-            }
-        }
-        for (c, members) in chunks.iter().enumerate() {
-            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(&format!("{label}/weights{c}")),
-                size: chunk_fill[c],
-                usage,
-                mapped_at_creation: true,
-            });
-            {
-                let mut view = buffer
-                    .slice(..)
-                    .get_mapped_range_mut()
-                    .map_err(|e| Error::Gpu {
-                        action: "mapping the weight buffer".into(),
-                        reason: e.to_string(),
-                    })?;
-                for &(t, off) in members {
-                    if let TensorKind::Weight(data) = &tensors[t].kind {
-                        let src: &[u8] = bytemuck::cast_slice(data.as_slice());
-                        view.slice(off as usize..off as usize + src.len())
-                            .copy_from_slice(src);
-                    }
-                    locations[t] = Some(Location {
-                        buffer: buffers.len(),
-                        offset: off,
-                        size: padded(tensors[t].bytes()),
-                    });
-                }
-            }
-            buffer.unmap();
-            buffers.push(buffer);
-        }
-
-        // Parameter blocks: one uniform buffer, one slot of PARAM_SLOT bytes (or the device's
-        // offset alignment, if larger) per dispatch.
-        let ualign = align_up(
-            PARAM_SLOT,
-            limits.min_uniform_buffer_offset_alignment as u64,
-        );
+        let (mut buffers, locations) = allocate_tensors(device, &limits, &plan, tensors, label)?;
+        // Every dispatch in execution order, with the node it belongs to.
         let all: Vec<(usize, &super::Dispatch)> = order
             .iter()
             .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))
             .collect();
-        let mut uniform_bytes = vec![0u8; (all.len().max(1) as u64 * ualign) as usize];
-        for (i, (_, d)) in all.iter().enumerate() {
-            if d.params.len() * 4 > ualign as usize {
-                return Err(Error::Shape(format!(
-                    "kernel {} has {} parameter words, over the slot size",
-                    d.kernel,
-                    d.params.len()
-                )));
-            }
-            let at = i * ualign as usize;
-            uniform_bytes[at..at + d.params.len() * 4]
-                .copy_from_slice(bytemuck::cast_slice(&d.params));
-        }
-        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(&format!("{label}/params")),
-            size: uniform_bytes.len() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: true,
-        });
-        uniforms
-            .slice(..)
-            .get_mapped_range_mut()
-            .map_err(|e| Error::Gpu {
-                action: "mapping the parameter buffer".into(),
-                reason: e.to_string(),
-            })?
-            .copy_from_slice(&uniform_bytes);
-        uniforms.unmap();
-
-        let mut dispatches = Vec::with_capacity(all.len());
-        let mut nodes = Vec::with_capacity(order.len());
-        let mut keys = std::collections::BTreeSet::new();
-        for &ni in &order {
-            let node = &graph.nodes()[ni];
-            let start = dispatches.len();
-            for d in &node.dispatches {
-                let i = dispatches.len();
-                let signature = d.signature();
-                let pipeline = ctx.pipelines().get(device, &d.kernel, &signature)?;
-                keys.insert((d.kernel.clone(), signature));
-                let mut entries = vec![wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &uniforms,
-                        offset: i as u64 * ualign,
-                        size: NonZeroU64::new(padded((d.params.len() * 4).max(16) as u64)),
-                    }),
-                }];
-                for b in &d.bindings {
-                    let loc = locations[b.tensor.0].expect("every tensor has a location");
-                    entries.push(wgpu::BindGroupEntry {
-                        binding: b.slot,
-                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                            buffer: &buffers[loc.buffer],
-                            offset: loc.offset,
-                            size: NonZeroU64::new(loc.size),
-                        }),
-                    });
-                }
-                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some(&node.label),
-                    layout: &pipeline.layout,
-                    entries: &entries,
-                });
-                dispatches.push(PreparedDispatch {
-                    pipeline,
-                    bind_group,
-                    workgroups: d.workgroups,
-                    kernel: d.kernel.clone(),
-                    signature: d.signature(),
-                    params: d.params.clone(),
-                });
-            }
-            nodes.push(NodeReport {
-                label: node.label.clone(),
-                stage: node.stage.clone(),
-                flops: node.flops,
-                dispatches: start..dispatches.len(),
-            });
-        }
-        buffers.push(uniforms);
+        let params = upload_params(device, &limits, &all, label)?;
+        let bound = bind_dispatches(ctx, graph, &order, &params, &buffers, &locations)?;
+        buffers.push(params.buffer);
         if let Some(e) = pollster::block_on(oom.pop()) {
             return Err(gpu_err("allocating the graph's buffers")(e));
         }
@@ -313,10 +383,10 @@ impl PreparedGraph {
             tensors: tensors.to_vec(),
             buffers,
             locations,
-            dispatches,
-            nodes,
+            dispatches: bound.dispatches,
+            nodes: bound.nodes,
             memory: plan.report,
-            pipeline_count: keys.len(),
+            pipeline_count: bound.pipeline_count,
             label: label.to_string(),
         })
     }

@@ -2,6 +2,7 @@
 //! JSON in a weights file's safetensors metadata under `dcirnet.config` (README: weights format).
 
 use crate::error::{Error, Result};
+use crate::ops::attention::WINDOW;
 use serde::{Deserialize, Serialize};
 
 /// The safetensors metadata value of `format` for dcirnet weights.
@@ -76,8 +77,8 @@ pub const LIMITS: &[Limit] = &[
     },
     Limit {
         key: "window_size",
-        min: 7,
-        max: 7,
+        min: WINDOW,
+        max: WINDOW,
         why: "the attention kernel is built for 7",
     },
     Limit {

@@ -2,48 +2,30 @@
 //! [`WeightStore`] into graph weights, by state-dict name. Packed weights are kept in the store,
 //! so graphs built later for other input sizes share them.
 
+use super::weight_path::{BatchNormSpec, ConvLayer};
 use super::WeightStore;
 use crate::error::Result;
 use crate::graph::Graph;
 use crate::ops::conv::{self, BatchNorm, ConvParams, ConvWeight, Segment};
 use crate::ops::gemm::{self, LinearWeight};
 
-/// `name.running_mean` etc. of a BatchNorm2d of `c` channels.
-pub fn batch_norm(store: &WeightStore, name: &str, c: usize) -> Result<BatchNorm> {
-    let get = |what: &str| store.get(&format!("{name}.{what}"), &[c]);
+/// The BatchNorm2d `bn`.
+pub fn batch_norm(store: &WeightStore, bn: &BatchNormSpec) -> Result<BatchNorm> {
     Ok(BatchNorm::new(
-        get("weight")?,
-        get("bias")?,
-        get("running_mean")?,
-        get("running_var")?,
+        bn.weight.read(store)?,
+        bn.bias.read(store)?,
+        bn.running_mean.read(store)?,
+        bn.running_var.read(store)?,
     ))
-}
-
-/// How a conv layer is stored: `conv` (its Conv2d's name), whether it has a bias, and the name of
-/// the BatchNorm that follows it, if any.
-#[derive(Clone, Debug)]
-pub struct ConvLayer<'a> {
-    /// The Conv2d, e.g. `decode_head_depth_restoration.fpn_convs.0.conv`.
-    pub conv: &'a str,
-    /// `[cout, cin, k, k]`.
-    pub shape: [usize; 4],
-    /// The Conv2d has a bias.
-    pub bias: bool,
-    /// The BatchNorm2d after it, e.g. `decode_head_depth_restoration.fpn_convs.0.bn`.
-    pub bn: Option<&'a str>,
 }
 
 /// The layer's parameters with its BatchNorm folded.
 pub fn params(store: &WeightStore, l: &ConvLayer) -> Result<ConvParams> {
-    let w = store.get(&format!("{}.weight", l.conv), &l.shape)?;
-    let b = if l.bias {
-        Some(store.get(&format!("{}.bias", l.conv), &[l.shape[0]])?)
-    } else {
-        None
-    };
-    let mut p = ConvParams::new(l.conv, &l.shape, w, b)?;
-    if let Some(bn) = l.bn {
-        p = p.fold_bn(l.conv, &batch_norm(store, bn, l.shape[0])?)?;
+    let w = l.weight.read(store)?;
+    let b = l.bias.as_ref().map(|b| b.read(store)).transpose()?;
+    let mut p = ConvParams::new(&l.name, &l.shape, w, b)?;
+    if let Some(bn) = &l.bn {
+        p = p.fold_bn(&l.name, &batch_norm(store, bn)?)?;
     }
     Ok(p)
 }
@@ -115,9 +97,9 @@ pub fn conv(
     packed_conv(
         g,
         store,
-        l.conv,
+        &l.name,
         l.shape,
-        l.bias || l.bn.is_some(),
+        l.has_bias(),
         &seg,
         out_align,
         || params(store, l),
@@ -127,9 +109,7 @@ pub fn conv(
 /// A 1×1 conv layer (BatchNorm folded) as a Linear layer: `[cout, cin, 1, 1]` is `[N, K]`.
 pub fn linear_1x1(g: &mut Graph, store: &WeightStore, l: &ConvLayer) -> Result<LinearWeight> {
     let [n, k, _, _] = l.shape;
-    linear_from(g, store, l.conv, n, k, l.bias || l.bn.is_some(), || {
-        params(store, l)
-    })
+    linear_from(g, store, &l.name, n, k, l.has_bias(), || params(store, l))
 }
 
 /// A Linear layer from the conv parameters `make()` returns, packed once per store under `key`.

@@ -1,7 +1,7 @@
 //! The whole network (architecture §3, Fig. 2): two Swin branches, a fusion module per stage,
 //! the UPerNet decoder and the CSPN++ refinement.
 
-use super::backbone::swin_branch;
+use super::backbone::{swin_branch, RGB_BRANCH, XYZ_BRANCH};
 use super::config::DcirConfig;
 use super::decoder::{decoder, CatMode};
 use super::refinement::refinement;
@@ -120,8 +120,8 @@ impl DcirNet {
             return Err(Error::Shape(format!("network size {h}x{w} is empty")));
         }
         let (store, cfg) = (&*self.store, &self.cfg);
-        let fr = swin_branch(g, store, cfg, "backbone_rgb_branch", rgb, (h, w))?;
-        let fd = swin_branch(g, store, cfg, "backbone_xyz_branch", depth, (h, w))?;
+        let fr = swin_branch(g, store, cfg, RGB_BRANCH, rgb, (h, w))?;
+        let fd = swin_branch(g, store, cfg, XYZ_BRANCH, depth, (h, w))?;
         let mut features = Vec::new();
         let mut fused = Vec::new();
         for (i, (r, d)) in fr.iter().zip(&fd).enumerate() {

@@ -8,7 +8,8 @@
 //! `P = norm(res + e)` is the epilogue's residual add.
 
 use super::config::{DcirConfig, FusionGate, FusionMode};
-use super::convs::{self, ConvLayer};
+use super::convs;
+use super::weight_path::{BatchNormSpec, ConvLayer, WeightPath};
 use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, Layout, TensorId};
@@ -31,6 +32,90 @@ fn mode_of(cfg: &DcirConfig) -> Mode {
     }
 }
 
+/// The path of the fusion module of `stage`.
+pub fn path(stage: usize) -> String {
+    format!("fusion_{stage}")
+}
+
+/// The tensors of a fusion module, as its state dict names them.
+#[derive(Clone, Debug)]
+pub struct FusionWeights {
+    /// The module's path, `fusion_{stage}`.
+    pub name: String,
+    /// The spatial gating of the RGB side (eqs. 1-2 with `side` = `rgb`).
+    pub rgb: SpatialWeights,
+    /// The spatial gating of the depth side.
+    pub depth: SpatialWeights,
+    /// `channel_emb` (eq. 5).
+    pub channel_emb: ChannelEmbedWeights,
+}
+
+/// One side's CBS convs: `proj_{side}` (3×3), `ms_{side}_3`, `ms_{side}_7`, each C→1, and the
+/// 5×5 `mix_{side}` over their two-channel concatenation.
+#[derive(Clone, Debug)]
+pub struct SpatialWeights {
+    /// `proj_{side}`.
+    pub proj: ConvLayer,
+    /// `ms_{side}_3`.
+    pub ms_3: ConvLayer,
+    /// `ms_{side}_7`.
+    pub ms_7: ConvLayer,
+    /// `mix_{side}`.
+    pub mix: ConvLayer,
+}
+
+/// CMX's ChannelEmbed: the 1×1 `residual` (concat mode), `channel_embed.0` (1×1),
+/// `channel_embed.1` (depthwise 3×3), `channel_embed.3` (1×1), `channel_embed.4` (BatchNorm)
+/// and the outer `norm` (BatchNorm).
+#[derive(Clone, Debug)]
+pub struct ChannelEmbedWeights {
+    /// The module's path.
+    pub name: String,
+    /// `residual` (concat mode; the sum mode's skip is the identity).
+    pub residual: Option<ConvLayer>,
+    /// `channel_embed.0`.
+    pub embed0: ConvLayer,
+    /// `channel_embed.1`.
+    pub embed1: ConvLayer,
+    /// `channel_embed.3`.
+    pub embed3: ConvLayer,
+    /// `channel_embed.4`.
+    pub embed4: BatchNormSpec,
+    /// `norm`.
+    pub norm: BatchNormSpec,
+}
+
+/// The tensors of the fusion module of `stage` at `wp` ([`path`]).
+pub fn weights(wp: &WeightPath, cfg: &DcirConfig, stage: usize) -> FusionWeights {
+    let c = cfg.stage_channels(stage);
+    let side = |side: &str| SpatialWeights {
+        proj: wp.pp(format!("proj_{side}")).conv_bn(1, c, 3),
+        ms_3: wp.pp(format!("ms_{side}_3")).conv_bn(1, c, 3),
+        ms_7: wp.pp(format!("ms_{side}_7")).conv_bn(1, c, 7),
+        mix: wp.pp(format!("mix_{side}")).conv_bn(1, 2, 5),
+    };
+    let ce = wp.pp("channel_emb");
+    let (residual, xc) = match cfg.fusion_mode {
+        FusionMode::Concat => (Some(ce.pp("residual").conv(c, 2 * c, 1, false)), 2 * c),
+        FusionMode::Sum => (None, c),
+    };
+    let embed = ce.pp("channel_embed");
+    FusionWeights {
+        name: wp.path().to_string(),
+        rgb: side("rgb"),
+        depth: side("depth"),
+        channel_emb: ChannelEmbedWeights {
+            name: ce.path().to_string(),
+            residual,
+            embed0: embed.pp(0).conv(c, xc, 1, true),
+            embed1: embed.pp(1).depthwise(c, 3),
+            embed3: embed.pp(3).conv(c, c, 1, true),
+            embed4: embed.pp(4).batch_norm(c),
+            norm: ce.pp("norm").batch_norm(c),
+        },
+    }
+}
+
 /// `fusion_{stage}` on R = F_rgb^i and D = F_dep^i, both `[h, w, C]` (views of the backbone's
 /// `[h·w, C]` tokens are fine: see [`Graph::reshape`]). Returns P_i `[h, w, C]`.
 pub fn fusion(
@@ -42,7 +127,7 @@ pub fn fusion(
     d: TensorId,
 ) -> Result<TensorId> {
     let c = cfg.stage_channels(stage);
-    let pre = format!("fusion_{stage}");
+    let pre = path(stage);
     if g.shape(r).len() != 3 || g.shape(r)[2] != c || g.shape(d) != g.shape(r) {
         return Err(Error::Shape(format!(
             "{pre}: R {:?} and D {:?} must be feature maps [h, w, {c}]",
@@ -50,24 +135,28 @@ pub fn fusion(
             g.shape(d)
         )));
     }
+    let fw = weights(&WeightPath::new(&pre), cfg, stage);
     g.set_stage(&pre);
-    let cbs = |name: &str, cin: usize, k: usize| -> Result<ConvParams> {
-        let conv = format!("{pre}.{name}.conv");
-        let bn = format!("{pre}.{name}.bn");
-        convs::params(
-            store,
-            &ConvLayer {
-                conv: &conv,
-                shape: [1, cin, k, k],
-                bias: false,
-                bn: Some(&bn),
-            },
-        )
-    };
+    let x = spatial_gating(g, store, cfg, &fw, r, d)?;
+    channel_embed(g, store, &fw, x)
+}
 
-    // Eqs. 1-2: the six C→1 CBS convs as one conv, then the gate kernel.
+/// Eqs. 1-4: the six C→1 CBS convs as one conv, then the gate kernel's 5×5 mixes and gates;
+/// returns X = cat[R·Ad, D·Ar] (or the sum).
+fn spatial_gating(
+    g: &mut Graph,
+    store: &WeightStore,
+    cfg: &DcirConfig,
+    fw: &FusionWeights,
+    r: TensorId,
+    d: TensorId,
+) -> Result<TensorId> {
+    let c = fw.rgb.proj.shape[1];
+    let pre = &fw.name;
+    let cbs = |l: &ConvLayer| convs::params(store, l);
     let single_key = format!("{pre}.single_convs");
     let seg = crate::ops::conv::Segment { cin: c, padded: c };
+    let (rs, ds) = (&fw.rgb, &fw.depth);
     let single = convs::packed_conv(
         g,
         store,
@@ -78,51 +167,55 @@ pub fn fusion(
         4,
         || {
             let [a, b, e, f, h, i] = [
-                cbs("proj_rgb", c, 3)?,
-                cbs("ms_rgb_3", c, 3)?,
-                cbs("ms_rgb_7", c, 7)?,
-                cbs("proj_depth", c, 3)?,
-                cbs("ms_depth_3", c, 3)?,
-                cbs("ms_depth_7", c, 7)?,
+                cbs(&rs.proj)?,
+                cbs(&rs.ms_3)?,
+                cbs(&rs.ms_7)?,
+                cbs(&ds.proj)?,
+                cbs(&ds.ms_3)?,
+                cbs(&ds.ms_7)?,
             ];
             fusion_gate::single_conv_params(&single_key, c, [&a, &b, &e], [&f, &h, &i])
         },
     )?;
     let mix = store.packed(&format!("{pre}.mix"), || {
-        fusion_gate::mix_values(&pre, &cbs("mix_rgb", 2, 5)?, &cbs("mix_depth", 2, 5)?)
+        fusion_gate::mix_values(pre, &cbs(&rs.mix)?, &cbs(&ds.mix)?)
     })?;
     let mix = g.weight_shared(&format!("{pre}.mix"), &[102], Layout::Packed, mix)?;
-    let s = fusion_gate::single_conv_outputs(g, r, d, &single, &format!("{pre}.single_convs"))?;
-    let mode = mode_of(cfg);
-    let x = fusion_gate::fusion_gate(g, s, mix, r, d, gate_of(cfg), mode, &format!("{pre}.gate"))?;
+    let s = fusion_gate::single_conv_outputs(g, r, d, &single, &single_key)?;
+    fusion_gate::fusion_gate(
+        g,
+        s,
+        mix,
+        r,
+        d,
+        gate_of(cfg),
+        mode_of(cfg),
+        &format!("{pre}.gate"),
+    )
+}
 
-    // Eq. 5: ChannelEmbed, with channel_embed.4 and norm folded.
-    let ce = format!("{pre}.channel_emb");
-    let xc = if mode == Mode::Concat { 2 * c } else { c };
-    let bn4 = || convs::batch_norm(store, &format!("{ce}.channel_embed.4"), c);
-    let norm = || convs::batch_norm(store, &format!("{ce}.norm"), c);
-    let plain = |name: String, cin: usize, bias: bool| {
-        move || {
-            let w = store.get(&format!("{name}.weight"), &[c, cin, 1, 1])?;
-            let b = if bias {
-                Some(store.get(&format!("{name}.bias"), &[c])?)
-            } else {
-                None
-            };
-            ConvParams::new(&name, &[c, cin, 1, 1], w, b)
-        }
-    };
+/// Eq. 5: ChannelEmbed on X, with `channel_embed.4` and `norm` folded; returns P_i.
+fn channel_embed(
+    g: &mut Graph,
+    store: &WeightStore,
+    fw: &FusionWeights,
+    x: TensorId,
+) -> Result<TensorId> {
+    let ce = &fw.channel_emb;
+    let c = ce.embed0.shape[0];
+    let xc = ce.embed0.shape[1];
+    let bn4 = || convs::batch_norm(store, &ce.embed4);
+    let norm = || convs::batch_norm(store, &ce.norm);
     // The skip, scaled by the outer norm: norm(s) = a·s + b, its shift goes with the embed branch.
-    let skip_key = format!("{ce}.residual");
-    let skip = match mode {
-        Mode::Concat => {
-            let make = plain(skip_key.clone(), xc, false);
-            convs::linear_from(g, store, &skip_key, c, xc, false, || {
+    let skip_key = format!("{}.residual", ce.name);
+    let skip = match &ce.residual {
+        Some(residual) => {
+            convs::linear_from(g, store, &residual.name, c, xc, false, || {
                 let (a, _) = norm()?.scale_shift();
-                Ok(make()?.affine(&a, &vec![0.0; c]))
+                Ok(convs::params(store, residual)?.affine(&a, &vec![0.0; c]))
             })?
         }
-        Mode::Sum => {
+        None => {
             // The identity skip becomes diag(a).
             convs::linear_from(
                 g,
@@ -142,35 +235,21 @@ pub fn fusion(
             )?
         }
     };
-    let skip = gemm::linear_act(g, x, &skip, Act::None, None, &format!("{ce}.residual"))?;
-    let e0_key = format!("{ce}.channel_embed.0");
-    let e0 = convs::linear_from(
-        g,
-        store,
-        &e0_key,
-        c,
-        xc,
-        true,
-        plain(e0_key.clone(), xc, true),
-    )?;
-    let e = gemm::linear_act(g, x, &e0, Act::None, None, &e0_key)?;
-    let dw_name = format!("{ce}.channel_embed.1");
-    let dw = depthwise::depthwise_weight(
-        g,
-        &dw_name,
-        &store.get(&format!("{dw_name}.weight"), &[c, 1, 3, 3])?,
-        Some(&store.get(&format!("{dw_name}.bias"), &[c])?),
-    )?;
-    let e = depthwise::depthwise3x3(g, e, &dw, true, &dw_name)?;
-    let e3_key = format!("{ce}.channel_embed.3");
-    let make3 = plain(e3_key.clone(), c, true);
-    let e3 = convs::linear_from(g, store, &e3_key, c, c, true, || {
+    let skip = gemm::linear_act(g, x, &skip, Act::None, None, &skip_key)?;
+    let e0 = convs::linear_1x1(g, store, &ce.embed0)?;
+    let e = gemm::linear_act(g, x, &e0, Act::None, None, &ce.embed0.name)?;
+    let dw = &ce.embed1;
+    let dw_bias = dw.bias.as_ref().map(|b| b.read(store)).transpose()?;
+    let dw_weight =
+        depthwise::depthwise_weight(g, &dw.name, &dw.weight.read(store)?, dw_bias.as_deref())?;
+    let e = depthwise::depthwise3x3(g, e, &dw_weight, true, &dw.name)?;
+    let e3 = &ce.embed3;
+    let e3w = convs::linear_from(g, store, &e3.name, c, c, true, || {
         let (a4, b4) = bn4()?.scale_shift();
         let (an, bn) = norm()?.scale_shift();
         let scale: Vec<f64> = a4.iter().zip(&an).map(|(x, y)| x * y).collect();
         let shift: Vec<f64> = (0..c).map(|o| b4[o] * an[o] + bn[o]).collect();
-        Ok(make3()?.affine(&scale, &shift))
+        Ok(convs::params(store, e3)?.affine(&scale, &shift))
     })?;
-    let p = gemm::linear_act(g, e, &e3, Act::None, Some(skip), &format!("{pre}.out"))?;
-    Ok(p)
+    gemm::linear_act(g, e, &e3w, Act::None, Some(skip), &format!("{}.out", fw.name))
 }

@@ -1,74 +1,67 @@
-//! Loading PyTorch layers from a [`WeightStore`] into graph weights, by state-dict name.
+//! Loading PyTorch layers from a [`WeightStore`] into graph weights, as their
+//! [`super::weight_path`] declarations name them.
 
+use super::weight_path::{LayerNormSpec, LinearSpec, TensorSpec};
 use super::WeightStore;
 use crate::error::Result;
-use crate::graph::{Graph, Layout};
+use crate::graph::{Graph, Layout, TensorId};
 use crate::ops::gemm::{self, LinearWeight};
 use crate::ops::layernorm::NormWeight;
 
-/// `nn.Linear(k, n)` at `name` (`name.weight` `[n, k]`, `name.bias` `[n]` when `bias`).
-/// `scale` multiplies the first `rows` outputs (weights and bias) — Swin's q scaling.
+/// The `nn.Linear` `l`. `scale` multiplies the first `rows` outputs (weights and bias) —
+/// Swin's q scaling.
 pub fn linear(
     g: &mut Graph,
     store: &WeightStore,
-    name: &str,
-    n: usize,
-    k: usize,
-    bias: bool,
+    l: &LinearSpec,
     scale: Option<(usize, f32)>,
 ) -> Result<LinearWeight> {
-    let mut w = store.get(&format!("{name}.weight"), &[n, k])?;
-    let mut b = if bias {
-        Some(store.get(&format!("{name}.bias"), &[n])?)
-    } else {
-        None
-    };
+    let (n, k) = (l.n, l.k);
+    let mut w = l.weight.read(store)?;
+    let mut b = l.bias.as_ref().map(|b| b.read(store)).transpose()?;
     if let Some((rows, s)) = scale {
         w[..rows * k].iter_mut().for_each(|v| *v *= s);
         if let Some(b) = b.as_mut() {
             b[..rows].iter_mut().for_each(|v| *v *= s);
         }
     }
-    gemm::linear_weight(g, name, &w, n, k, b.as_deref())
+    gemm::linear_weight(g, &l.name, &w, n, k, b.as_deref())
 }
 
-/// `nn.LayerNorm(c)` at `name`.
-pub fn layer_norm(g: &mut Graph, store: &WeightStore, name: &str, c: usize) -> Result<NormWeight> {
-    let gamma = store.packed(&format!("{name}.weight"), || {
-        store.get(&format!("{name}.weight"), &[c])
-    })?;
-    let beta = store.packed(&format!("{name}.bias"), || {
-        store.get(&format!("{name}.bias"), &[c])
-    })?;
-    let gamma = g.weight_shared(&format!("{name}.weight"), &[c], Layout::RowMajor, gamma)?;
-    let beta = g.weight_shared(&format!("{name}.bias"), &[c], Layout::RowMajor, beta)?;
+/// The `nn.LayerNorm` `norm`.
+pub fn layer_norm(g: &mut Graph, store: &WeightStore, norm: &LayerNormSpec) -> Result<NormWeight> {
+    let c = norm.c;
+    let gamma = shared(g, store, &norm.weight)?;
+    let beta = shared(g, store, &norm.bias)?;
     Ok(NormWeight { gamma, beta, c })
 }
 
-/// `nn.LayerNorm(k)` at `norm` feeding `nn.Linear(k, n)` at `name`, with the norm's γ and β folded
-/// into the Linear: `W' = W·diag(γ)`, `b' = b + W·β` (exact in real arithmetic). The graph then
-/// runs [`crate::ops::layernorm::normalize`] before the GEMM. `scale` as in [`linear`], applied
-/// after folding.
-#[allow(clippy::too_many_arguments)]
+/// The tensor `t` as it is stored (row-major), read once per store and shared by every graph.
+pub fn shared(g: &mut Graph, store: &WeightStore, t: &TensorSpec) -> Result<TensorId> {
+    let data = store.packed(&t.name, || t.read(store))?;
+    g.weight_shared(&t.name, &t.shape, Layout::RowMajor, data)
+}
+
+/// The `nn.LayerNorm(k)` `norm` feeding the `nn.Linear(k, n)` `l`, with the norm's γ and β
+/// folded into the Linear: `W' = W·diag(γ)`, `b' = b + W·β` (exact in real arithmetic). The
+/// graph then runs [`crate::ops::layernorm::normalize`] before the GEMM. `scale` as in
+/// [`linear`], applied after folding.
 pub fn norm_linear(
     g: &mut Graph,
     store: &WeightStore,
-    norm: &str,
-    name: &str,
-    n: usize,
-    k: usize,
-    bias: bool,
+    norm: &LayerNormSpec,
+    l: &LinearSpec,
     scale: Option<(usize, f32)>,
 ) -> Result<LinearWeight> {
+    let (n, k) = (l.n, l.k);
     let (rows, s) = scale.unwrap_or((0, 1.0));
     let fold = || -> Result<(Vec<f32>, Vec<f32>)> {
-        let gamma = store.get(&format!("{norm}.weight"), &[k])?;
-        let beta = store.get(&format!("{norm}.bias"), &[k])?;
-        let mut w = store.get(&format!("{name}.weight"), &[n, k])?;
-        let mut b = if bias {
-            store.get(&format!("{name}.bias"), &[n])?
-        } else {
-            vec![0.0; n]
+        let gamma = norm.weight.read(store)?;
+        let beta = norm.bias.read(store)?;
+        let mut w = l.weight.read(store)?;
+        let mut b = match &l.bias {
+            Some(b) => b.read(store)?,
+            None => vec![0.0; n],
         };
         for o in 0..n {
             let row = &mut w[o * k..(o + 1) * k];
@@ -86,6 +79,7 @@ pub fn norm_linear(
         }
         Ok((gemm::pack_linear(&w, n, k), b))
     };
+    let (name, norm) = (&l.name, &norm.name);
     let w = store.packed(&format!("{name}.weight/after-{norm}"), || Ok(fold()?.0))?;
     let b = store.packed(&format!("{name}.bias/after-{norm}"), || Ok(fold()?.1))?;
     gemm::linear_weight_packed(g, name, w, n, k, Some(b))

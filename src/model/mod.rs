@@ -12,6 +12,7 @@ pub mod input;
 pub mod layers;
 pub mod refinement;
 pub mod schema;
+pub mod weight_path;
 pub mod weights;
 
 pub use config::{DcirConfig, FusionGate, FusionMode};

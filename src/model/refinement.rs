@@ -8,7 +8,8 @@
 //! the propagation (one node, ping-pong states), convct over `[G, D0, M, L]` and the α blend.
 
 use super::config::DcirConfig;
-use super::convs::{self, ConvLayer};
+use super::convs;
+use super::weight_path::{ConvLayer, WeightPath};
 use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
@@ -17,7 +18,8 @@ use crate::ops::cspn::{self, Head, PropagationInputs};
 use crate::ops::gemm::{self, Act};
 use crate::ops::{pixel, resize};
 
-const PREFIX: &str = "refine";
+/// The refinement's path in the state dict.
+pub const PREFIX: &str = "refine";
 
 /// The refinement's outputs (all `[H, W, ·]`).
 #[derive(Clone, Copy, Debug)]
@@ -38,6 +40,65 @@ pub struct Refined {
     pub d_ref: TensorId,
 }
 
+/// The tensors of the refinement, as its state dict names them.
+#[derive(Clone, Debug)]
+pub struct RefinementWeights {
+    /// `neck_reduce` (1×1 ConvModule on F_dec).
+    pub neck_reduce: ConvLayer,
+    /// `neck_fuse` (3×3 ConvModule over `cat[up(r), rgb, D0, raw]`).
+    pub neck_fuse: ConvLayer,
+    /// `cspn.weight{k}x{k}`, per kernel size k: the affinity heads.
+    pub affinity: Vec<CspnHead>,
+    /// `cspn.convmask`: the confidence φ.
+    pub convmask: CspnHead,
+    /// `cspn.convck`: the kernel weights β.
+    pub convck: CspnHead,
+    /// `cspn.convct`: the step weights α, over `[G, D0, M, L]`.
+    pub convct: CspnHead,
+}
+
+/// A CSPN head: a 3×3 ConvModule with ReLU, then a 3×3 conv to its outputs (a ConvModule
+/// without activation for the affinity heads, a conv with a bias for the others).
+#[derive(Clone, Debug)]
+pub struct CspnHead {
+    /// The first layer (`….0.conv`).
+    pub first: ConvLayer,
+    /// The second layer (`….1.conv`).
+    pub second: ConvLayer,
+}
+
+/// The tensors of the refinement at `wp` ([`PREFIX`]).
+pub fn weights(wp: &WeightPath, cfg: &DcirConfig) -> RefinementWeights {
+    let cr = cfg.refine_channels;
+    let nk = cfg.cspn_kernels.len();
+    let cspn = wp.pp("cspn");
+    let head = |name: &str, cin: usize| CspnHead {
+        first: cspn.pp(name).pp(0).pp("conv").conv_bn(cr, cin, 3),
+        second: cspn.pp(name).pp(1).pp("conv").pp("conv").conv(nk, cr, 3, true),
+    };
+    RefinementWeights {
+        neck_reduce: wp.pp("neck_reduce").conv_bn(cr, cfg.decoder_channels, 1),
+        neck_fuse: wp.pp("neck_fuse").conv_bn(cr, cr + NECK_GUIDES, 3),
+        affinity: cfg
+            .cspn_kernels
+            .iter()
+            .map(|&k| {
+                let conv = cspn.pp(format!("weight{k}x{k}")).pp("conv");
+                CspnHead {
+                    first: conv.pp(0).pp("conv").conv_bn(cr, cr, 3),
+                    second: conv.pp(1).pp("conv").conv_bn(k * k - 1, cr, 3),
+                }
+            })
+            .collect(),
+        convmask: head("convmask", cr),
+        convck: head("convck", cr),
+        convct: head("convct", cr + 3),
+    }
+}
+
+/// The channels `neck_fuse` reads besides the reduced features: RGB (3), D0 and the raw depth.
+const NECK_GUIDES: usize = 5;
+
 /// The refinement from F_dec (`[h0, w0, C]`), the RGB image and raw depth (`[H, W, 3]`,
 /// `[H, W, 1]`) and D0 (`[H, W, 1]`).
 pub fn refinement(
@@ -49,8 +110,6 @@ pub fn refinement(
     raw: TensorId,
     d0: TensorId,
 ) -> Result<Refined> {
-    let cr = cfg.refine_channels;
-    let cd = cfg.decoder_channels;
     let &[h, w, _] = g.shape(d0) else {
         return Err(Error::Shape(format!("{PREFIX}: D0 is not a map")));
     };
@@ -69,164 +128,12 @@ pub fn refinement(
             cfg.cspn_kernels
         )));
     }
+    let rw = weights(&WeightPath::new(PREFIX), cfg);
     g.set_stage(PREFIX);
-    let relu3 = ConvSpec::same(3, Act::Relu);
-    let lin3 = ConvSpec::same(3, Act::None);
-
-    // Neck (D13).
-    let name = format!("{PREFIX}.neck_reduce");
-    let (conv, bn) = (format!("{name}.conv"), format!("{name}.bn"));
-    let reduce = convs::linear_1x1(
-        g,
-        store,
-        &ConvLayer {
-            conv: &conv,
-            shape: [cr, cd, 1, 1],
-            bias: false,
-            bn: Some(&bn),
-        },
-    )?;
-    let r = gemm::linear_act(g, f_dec, &reduce, Act::Relu, None, &name)?;
-    // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
-    // faster here than reading up(r) through the resampling A-read next to a packed
-    // [rgb, D0, raw] map (notes/kernels-heads.md).
-    let cat = resize::concat(
-        g,
-        &[r, rgb, d0, raw],
-        (h, w),
-        4,
-        &format!("{PREFIX}.neck_cat"),
-    )?;
-    let name = format!("{PREFIX}.neck_fuse");
-    let (conv, bn) = (format!("{name}.conv"), format!("{name}.bn"));
-    let layer = ConvLayer {
-        conv: &conv,
-        shape: [cr, cr + 5, 3, 3],
-        bias: false,
-        bn: Some(&bn),
-    };
-    let segs = [Segment {
-        cin: cr + 5,
-        padded: g.shape(cat)[2],
-    }];
-    let wf = convs::packed_conv(g, store, &conv, layer.shape, true, &segs, 1, || {
-        convs::params(store, &layer)
-    })?;
-    let gmap = conv::conv2d(g, cat, &wf, relu3, &name)?;
-
-    // The heads' first layers, stacked: weight3x3, weight5x5, weight7x7, convmask, convck.
-    let cspn = format!("{PREFIX}.cspn");
-    let firsts: Vec<String> = cfg
-        .cspn_kernels
-        .iter()
-        .map(|k| format!("{cspn}.weight{k}x{k}.conv.0.conv"))
-        .chain(
-            ["convmask", "convck"]
-                .iter()
-                .map(|h| format!("{cspn}.{h}.0.conv")),
-        )
-        .collect();
-    let first_layer = |base: &str| -> Result<ConvParams> {
-        let conv = format!("{base}.conv");
-        let bn = format!("{base}.bn");
-        convs::params(
-            store,
-            &ConvLayer {
-                conv: &conv,
-                shape: [cr, cr, 3, 3],
-                bias: false,
-                bn: Some(&bn),
-            },
-        )
-    };
-    let stack_key = format!("{cspn}.first_layers");
-    let seg = [Segment {
-        cin: cr,
-        padded: cr,
-    }];
-    let nh = firsts.len();
-    let wh = convs::packed_conv(
-        g,
-        store,
-        &stack_key,
-        [nh * cr, cr, 3, 3],
-        true,
-        &seg,
-        1,
-        || {
-            let ps: Vec<ConvParams> = firsts
-                .iter()
-                .map(|b| first_layer(b))
-                .collect::<Result<_>>()?;
-            convs::stack(&stack_key, &ps)
-        },
-    )?;
-    let hidden = conv::conv2d(g, gmap, &wh, relu3, &stack_key)?;
-    let slice = |j: usize| ConvInput {
-        tensor: hidden,
-        channels: Some((j * cr, cr)),
-    };
-
-    // Affinity heads' second layers (BN, no activation), normalised into local kernels.
-    let mut heads = Vec::with_capacity(3);
-    for (j, &k) in cfg.cspn_kernels.iter().enumerate() {
-        let base = format!("{cspn}.weight{k}x{k}.conv.1.conv");
-        let (conv, bn) = (format!("{base}.conv"), format!("{base}.bn"));
-        let layer = ConvLayer {
-            conv: &conv,
-            shape: [k * k - 1, cr, 3, 3],
-            bias: false,
-            bn: Some(&bn),
-        };
-        let wk = convs::packed_conv(g, store, &conv, layer.shape, true, &seg, 4, || {
-            convs::params(store, &layer)
-        })?;
-        let a = conv::conv2d_cat(g, &[slice(j)], None, &wk, lin3, &base)?;
-        heads.push(Head {
-            tensor: a,
-            offset: 0,
-            count: k * k - 1,
-        });
-    }
-    let kernels = cspn::affinity(
-        g,
-        [heads[0], heads[1], heads[2]],
-        &format!("{cspn}.kernels"),
-    )?;
-
-    // φ = sigmoid(convmask) · valid, β = softmax(convck): second layers with bias, no BN.
-    let mut logits = Vec::with_capacity(2);
-    for (j, head) in ["convmask", "convck"].iter().enumerate() {
-        let conv = format!("{cspn}.{head}.1.conv.conv");
-        let layer = ConvLayer {
-            conv: &conv,
-            shape: [3, cr, 3, 3],
-            bias: true,
-            bn: None,
-        };
-        let wk = convs::packed_conv(g, store, &conv, layer.shape, true, &seg, 4, || {
-            convs::params(store, &layer)
-        })?;
-        logits.push(conv::conv2d_cat(
-            g,
-            &[slice(3 + j)],
-            None,
-            &wk,
-            lin3,
-            &conv,
-        )?);
-    }
-    let phi = pixel::sigmoid_mask(
-        g,
-        logits[0],
-        3,
-        raw,
-        pixel::VALID_THRESHOLD,
-        &format!("{cspn}.phi"),
-    )?;
-    let beta = pixel::softmax_channels(g, logits[1], 3, &format!("{cspn}.beta"))?;
-
-    // Propagation.
+    let gmap = neck(g, store, &rw, f_dec, [rgb, d0, raw], (h, w))?;
+    let hidden = first_layers(g, store, &rw, gmap)?;
+    let kernels = affinity_kernels(g, store, &rw, &hidden)?;
+    let (phi, beta) = confidence_and_kernel_weights(g, store, &rw, &hidden, raw)?;
     let (m, l) = cspn::propagate(
         g,
         &PropagationInputs {
@@ -237,19 +144,176 @@ pub fn refinement(
             raw,
         },
         cfg.cspn_steps,
-        &format!("{cspn}.propagate"),
+        &format!("{PREFIX}.cspn.propagate"),
     )?;
+    let (alpha, d_ref) = step_blend(g, store, &rw.convct, gmap, [d0, m, l], (h, w))?;
+    Ok(Refined {
+        g: gmap,
+        phi,
+        beta,
+        m,
+        l,
+        alpha,
+        d_ref,
+    })
+}
 
-    // α = softmax(convct(cat[G, D0, M, L])), D_ref = Σ α·[D0, M, L].
-    let hs = resize::concat(g, &[d0, m, l], (h, w), 4, &format!("{cspn}.hs"))?;
-    let base = format!("{cspn}.convct.0.conv");
-    let (conv, bn) = (format!("{base}.conv"), format!("{base}.bn"));
-    let layer = ConvLayer {
-        conv: &conv,
-        shape: [cr, cr + 3, 3, 3],
-        bias: false,
-        bn: Some(&bn),
-    };
+/// The neck (D13): `neck_reduce` at 1/4 resolution, then `neck_fuse` over
+/// `cat[up(r), rgb, D0, raw]`; returns the guidance features G `[H, W, Cr]`.
+fn neck(
+    g: &mut Graph,
+    store: &WeightStore,
+    rw: &RefinementWeights,
+    f_dec: TensorId,
+    [rgb, d0, raw]: [TensorId; 3],
+    (h, w): (usize, usize),
+) -> Result<TensorId> {
+    let reduce = &rw.neck_reduce;
+    let reduce_w = convs::linear_1x1(g, store, reduce)?;
+    let r = gemm::linear_act(g, f_dec, &reduce_w, Act::Relu, None, &reduce.module)?;
+    // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
+    // faster here than reading up(r) through the resampling A-read next to a packed
+    // [rgb, D0, raw] map (notes/kernels-heads.md).
+    let cat = resize::concat(
+        g,
+        &[r, rgb, d0, raw],
+        (h, w),
+        4,
+        &format!("{PREFIX}.neck_cat"),
+    )?;
+    let fuse = &rw.neck_fuse;
+    let segs = [Segment {
+        cin: fuse.shape[1],
+        padded: g.shape(cat)[2],
+    }];
+    let wf = convs::packed_conv(g, store, &fuse.name, fuse.shape, true, &segs, 1, || {
+        convs::params(store, fuse)
+    })?;
+    conv::conv2d(g, cat, &wf, ConvSpec::same(3, Act::Relu), &fuse.module)
+}
+
+/// The five heads' first layers reading G (weight3x3, weight5x5, weight7x7, convmask, convck),
+/// stacked into one conv of 5·Cr outputs; returns their slices.
+fn first_layers(
+    g: &mut Graph,
+    store: &WeightStore,
+    rw: &RefinementWeights,
+    gmap: TensorId,
+) -> Result<Vec<ConvInput>> {
+    let firsts: Vec<&ConvLayer> = rw
+        .affinity
+        .iter()
+        .chain([&rw.convmask, &rw.convck])
+        .map(|head| &head.first)
+        .collect();
+    let [_, cr, kh, kw] = firsts[0].shape;
+    let stack_key = format!("{PREFIX}.cspn.first_layers");
+    let seg = [Segment {
+        cin: cr,
+        padded: cr,
+    }];
+    let wh = convs::packed_conv(
+        g,
+        store,
+        &stack_key,
+        [firsts.len() * cr, cr, kh, kw],
+        true,
+        &seg,
+        1,
+        || {
+            let ps: Vec<ConvParams> = firsts
+                .iter()
+                .map(|l| convs::params(store, l))
+                .collect::<Result<_>>()?;
+            convs::stack(&stack_key, &ps)
+        },
+    )?;
+    let hidden = conv::conv2d(g, gmap, &wh, ConvSpec::same(3, Act::Relu), &stack_key)?;
+    Ok((0..firsts.len())
+        .map(|j| ConvInput {
+            tensor: hidden,
+            channels: Some((j * cr, cr)),
+        })
+        .collect())
+}
+
+/// A head's second layer on its slice of the stacked first layers, outputs padded to 4.
+fn second_layer(
+    g: &mut Graph,
+    store: &WeightStore,
+    layer: &ConvLayer,
+    input: ConvInput,
+    label: &str,
+) -> Result<TensorId> {
+    let seg = [Segment {
+        cin: layer.shape[1],
+        padded: layer.shape[1],
+    }];
+    let wk = convs::packed_conv(g, store, &layer.name, layer.shape, true, &seg, 4, || {
+        convs::params(store, layer)
+    })?;
+    let lin3 = ConvSpec::same(3, Act::None);
+    conv::conv2d_cat(g, &[input], None, &wk, lin3, label)
+}
+
+/// The affinity heads' second layers (BN, no activation), normalised into local kernels.
+fn affinity_kernels(
+    g: &mut Graph,
+    store: &WeightStore,
+    rw: &RefinementWeights,
+    hidden: &[ConvInput],
+) -> Result<TensorId> {
+    let mut heads = Vec::with_capacity(3);
+    for (head, &input) in rw.affinity.iter().zip(hidden) {
+        let a = second_layer(g, store, &head.second, input, &head.second.module)?;
+        heads.push(Head {
+            tensor: a,
+            offset: 0,
+            count: head.second.shape[0],
+        });
+    }
+    cspn::affinity(
+        g,
+        [heads[0], heads[1], heads[2]],
+        &format!("{PREFIX}.cspn.kernels"),
+    )
+}
+
+/// φ = sigmoid(convmask) · valid and β = softmax(convck): second layers with bias, no BN.
+fn confidence_and_kernel_weights(
+    g: &mut Graph,
+    store: &WeightStore,
+    rw: &RefinementWeights,
+    hidden: &[ConvInput],
+    raw: TensorId,
+) -> Result<(TensorId, TensorId)> {
+    let n = rw.affinity.len();
+    let [mask, ck] = [(&rw.convmask, hidden[n]), (&rw.convck, hidden[n + 1])]
+        .map(|(head, input)| second_layer(g, store, &head.second, input, &head.second.name));
+    let phi = pixel::sigmoid_mask(
+        g,
+        mask?,
+        3,
+        raw,
+        pixel::VALID_THRESHOLD,
+        &format!("{PREFIX}.cspn.phi"),
+    )?;
+    let beta = pixel::softmax_channels(g, ck?, 3, &format!("{PREFIX}.cspn.beta"))?;
+    Ok((phi, beta))
+}
+
+/// α = softmax(convct(cat[G, D0, M, L])) and D_ref = Σ α·[D0, M, L].
+fn step_blend(
+    g: &mut Graph,
+    store: &WeightStore,
+    convct: &CspnHead,
+    gmap: TensorId,
+    [d0, m, l]: [TensorId; 3],
+    (h, w): (usize, usize),
+) -> Result<(TensorId, TensorId)> {
+    let hs = resize::concat(g, &[d0, m, l], (h, w), 4, &format!("{PREFIX}.cspn.hs"))?;
+    let first = &convct.first;
+    let cr = g.shape(gmap)[2];
     let segs = [
         Segment {
             cin: cr,
@@ -260,27 +324,13 @@ pub fn refinement(
             padded: g.shape(hs)[2],
         },
     ];
-    let wc = convs::packed_conv(g, store, &conv, layer.shape, true, &segs, 1, || {
-        convs::params(store, &layer)
+    let wc = convs::packed_conv(g, store, &first.name, first.shape, true, &segs, 1, || {
+        convs::params(store, first)
     })?;
-    let t = conv::conv2d_cat(g, &[gmap.into(), hs.into()], None, &wc, relu3, &base)?;
-    let conv = format!("{cspn}.convct.1.conv.conv");
-    let layer = ConvLayer {
-        conv: &conv,
-        shape: [3, cr, 3, 3],
-        bias: true,
-        bn: None,
-    };
-    let wk = convs::conv(g, store, &layer, 4)?;
-    let a_logits = conv::conv2d(g, t, &wk, lin3, &conv)?;
-    let (alpha, d_ref) = pixel::blend(g, a_logits, [d0, m, l], &format!("{PREFIX}.d_ref"))?;
-    Ok(Refined {
-        g: gmap,
-        phi,
-        beta,
-        m,
-        l,
-        alpha,
-        d_ref,
-    })
+    let relu3 = ConvSpec::same(3, Act::Relu);
+    let t = conv::conv2d_cat(g, &[gmap.into(), hs.into()], None, &wc, relu3, &first.module)?;
+    let second = &convct.second;
+    let wk = convs::conv(g, store, second, 4)?;
+    let a_logits = conv::conv2d(g, t, &wk, ConvSpec::same(3, Act::None), &second.name)?;
+    pixel::blend(g, a_logits, [d0, m, l], &format!("{PREFIX}.d_ref"))
 }

@@ -7,6 +7,10 @@ use crate::shader::{Defines, KernelKey};
 /// Side of an attention window.
 pub const WINDOW: usize = 7;
 
+/// Rows of the relative position bias table: the (2·7 − 1)² offsets between two tokens of a
+/// window.
+pub const RELATIVE_POSITIONS: usize = (2 * WINDOW - 1) * (2 * WINDOW - 1);
+
 /// The token grid of one attention call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct WindowGrid {
@@ -46,7 +50,7 @@ pub fn variants() -> Vec<KernelKey> {
 }
 
 /// Window attention over `qkv` `[h·w, 3C]` (q pre-scaled by `head_dim^-0.5`), with the relative
-/// position bias table `rpb` `[169, heads]` and the qkv bias `[3C]` (the k and v of padded
+/// position bias table `rpb` `[RELATIVE_POSITIONS, heads]` and the qkv bias `[3C]` (the k and v of padded
 /// tokens). Returns the attention output `[h·w, C]` before the output projection.
 pub fn window_attention(
     g: &mut Graph,
@@ -71,7 +75,7 @@ pub fn window_attention(
             "{label}: {c} channels in {heads} heads (head_dim must be a multiple of 4)"
         )));
     }
-    if g.shape(rpb) != [(2 * WINDOW - 1).pow(2), heads] || g.shape(qkv_bias) != [c3] {
+    if g.shape(rpb) != [RELATIVE_POSITIONS, heads] || g.shape(qkv_bias) != [c3] {
         return Err(Error::Shape(format!(
             "{label}: bias table {:?} or qkv bias {:?} mis-shaped",
             g.shape(rpb),

@@ -133,6 +133,19 @@ def check_config_and_names():
     check(all(bool(pat.search(k)) == (not v.is_floating_point()) for k, v in sd.items()),
           "the only integer entries are relative_position_index and num_batches_tracked")
     print(f"  info  paper state dict: {len(sd)} entries; tiny: {len(DcirNet(DcirConfig.tiny()).state_dict())}")
+    # The engine's schema of the paper configuration, committed as tests/golden/paper_schema.json
+    # (tests/weights.rs checks the engine against the same file): every weight, no buffer.
+    import json
+    schema_path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "golden",
+                               "paper_schema.json")
+    with open(schema_path) as f:
+        engine = {k: tuple(v) for k, v in json.load(f).items()}
+    ours = {k: tuple(v.shape) for k, v in sd.items() if not pat.search(k)}
+    check(ours == engine, f"paper state dict ({len(ours)} weights) is the engine's schema ({len(engine)} names and shapes)")
+    if ours != engine:
+        print("      missing from the engine's:", sorted(set(ours) - set(engine))[:5])
+        print("      missing here:", sorted(set(engine) - set(ours))[:5])
+        print("      shapes differ:", [k for k in ours if k in engine and ours[k] != engine[k]][:5])
 
 
 # ------------------------------------------------------------------------------------------------

@@ -64,21 +64,22 @@ pub struct ServeArgs<'a> {
 /// Runs the server until SIGTERM, Ctrl-C or a GPU failure.
 pub fn serve(args: &ServeArgs) -> Result<ExitCode> {
     if !(args.max_body_mb.is_finite() && args.max_body_mb > 0.0) {
-        return Err(Error::Shape(format!(
-            "--max-body-mb must be a positive number of megabytes, got {}",
-            args.max_body_mb
-        )));
+        return Err(Error::argument(
+            "--max-body-mb",
+            format!(
+                "must be a positive number of megabytes, got {}",
+                args.max_body_mb
+            ),
+        ));
     }
     if !(args.timeout_s.is_finite() && args.timeout_s > 0.0) {
-        return Err(Error::Shape(format!(
-            "--timeout must be a positive number of seconds, got {}",
-            args.timeout_s
-        )));
+        return Err(Error::argument(
+            "--timeout",
+            format!("must be a positive number of seconds, got {}", args.timeout_s),
+        ));
     }
-    if let Some((h, w)) = args.size {
-        if h == 0 || w == 0 {
-            return Err(Error::Shape(format!("--size {h} {w} is empty")));
-        }
+    if let Some(size) = args.size {
+        crate::cli::check_size(size)?;
     }
     let weights = weights_path(args.weights)?;
     let net = DcirNet::open(&weights)?;
