@@ -45,11 +45,6 @@ pub fn sanitize_depth(depth: &mut [f32], range: DepthRange) -> usize {
     valid
 }
 
-/// RGB bytes (`[H·W·3]`, RGB order) to floats in [0, 1], as `ToTensor` does.
-pub fn rgb_from_u8(rgb: &[u8]) -> Vec<f32> {
-    rgb.iter().map(|&v| v as f32 / 255.0).collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
