@@ -29,23 +29,27 @@ fn stored_schema(store: &WeightStore) -> BTreeMap<String, Vec<usize>> {
 /// The names and shapes on disk never change. The paper configuration's schema is the committed
 /// `tests/golden/paper_schema.json` (which `xtask/reference/check_reference.py` checks the
 /// PyTorch reference's state dict against), its sum-mode variant the same without the residual
-/// projections, and the tiny schema is exactly what the bundled model and the golden weights
+/// projections and with C-channel `channel_embed.0` inputs, and the tiny schema is exactly what the bundled model and the golden weights
 /// (both written by the reference) hold.
 #[test]
 fn the_schema_is_the_names_and_shapes_on_disk() {
     let committed: BTreeMap<String, Vec<usize>> =
         serde_json::from_str(include_str!("golden/paper_schema.json")).unwrap();
-    assert_eq!(committed.len(), 702);
+    assert_eq!(committed.len(), 697);
     assert_eq!(schema::model(&DcirConfig::paper()), committed);
     let sum = DcirConfig {
         fusion_mode: dcirnet::model::FusionMode::Sum,
         ..DcirConfig::paper()
     };
-    let without_residual: BTreeMap<String, Vec<usize>> = committed
+    let summed: BTreeMap<String, Vec<usize>> = committed
         .into_iter()
         .filter(|(n, _)| !n.ends_with(".channel_emb.residual.weight"))
+        .map(|(n, s)| match s[..] {
+            [c, _, 1, 1] if n.ends_with(".channel_emb.channel_embed.0.weight") => (n, vec![c, c, 1, 1]),
+            _ => (n, s),
+        })
         .collect();
-    assert_eq!(schema::model(&sum), without_residual);
+    assert_eq!(schema::model(&sum), summed);
 
     let tiny = schema::model(&DcirConfig::tiny());
     let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors");

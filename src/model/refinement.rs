@@ -14,7 +14,7 @@ use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvParams, ConvSpec, Segment};
-use crate::ops::cspn::{self, Head, PropagationInputs};
+use crate::ops::cspn::{self, Head, Kernels, PropagationInputs};
 use crate::ops::gemm::{self, Act};
 use crate::ops::{pixel, resize};
 
@@ -262,7 +262,7 @@ fn affinity_kernels(
     store: &WeightStore,
     rw: &RefinementWeights,
     hidden: &[ConvInput],
-) -> Result<TensorId> {
+) -> Result<Kernels> {
     let mut heads = Vec::with_capacity(3);
     for (head, &input) in rw.affinity.iter().zip(hidden) {
         let a = second_layer(g, store, &head.second, input, &head.second.module)?;

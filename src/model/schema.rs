@@ -104,3 +104,4 @@ mod tests {
         assert_eq!(parameter_count(&model(&DcirConfig::tiny())), 5_739_494);
     }
 }
+
