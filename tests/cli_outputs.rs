@@ -184,7 +184,10 @@ fn unknown_output_extensions_are_refused_before_any_work() {
         &bad,
         &["--exr-channel".as_ref(), "Z".as_ref()],
     );
-    assert_one_line_error(&o, &["invalid argument --exr-channel: applies to EXR output"]);
+    assert_one_line_error(
+        &o,
+        &["invalid argument --exr-channel: applies to EXR output"],
+    );
     assert_eq!(entries(dir.path()), before);
 }
 

@@ -239,7 +239,11 @@ fn bad_shards_are_one_line_errors() {
 #[test]
 fn an_empty_size_is_an_argument_error() {
     let dir = tempfile::tempdir().unwrap();
-    let (rgb, depth, out) = (sample("rgb.png"), sample("depth.png"), dir.path().join("out.exr"));
+    let (rgb, depth, out) = (
+        sample("rgb.png"),
+        sample("depth.png"),
+        dir.path().join("out.exr"),
+    );
     let mut args = complete_args(&rgb, &depth, &out);
     args.extend(["--size", "0", "10"].map(OsStr::new));
     let o = run(&args);

@@ -45,7 +45,9 @@ fn the_schema_is_the_names_and_shapes_on_disk() {
         .into_iter()
         .filter(|(n, _)| !n.ends_with(".channel_emb.residual.weight"))
         .map(|(n, s)| match s[..] {
-            [c, _, 1, 1] if n.ends_with(".channel_emb.channel_embed.0.weight") => (n, vec![c, c, 1, 1]),
+            [c, _, 1, 1] if n.ends_with(".channel_emb.channel_embed.0.weight") => {
+                (n, vec![c, c, 1, 1])
+            }
             _ => (n, s),
         })
         .collect();

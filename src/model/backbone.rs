@@ -302,7 +302,15 @@ fn swin_block(
     let table = layers::shared(g, store, &b.relative_position_bias_table)?;
     // Padded tokens are zero *after* norm1, so their k and v are qkv's own bias (not the folded one).
     let bias = layers::shared(g, store, &b.qkv_bias)?;
-    let attn = window_attention(g, qkv, bias, table, heads, grid, &format!("{}.attn", b.name))?;
+    let attn = window_attention(
+        g,
+        qkv,
+        bias,
+        table,
+        heads,
+        grid,
+        &format!("{}.attn", b.name),
+    )?;
     let proj = layers::linear(g, store, &b.proj, None)?;
     let x = linear(
         g,

@@ -76,7 +76,11 @@ pub fn weights(wp: &WeightPath, cfg: &DcirConfig) -> DecoderWeights {
             .pp("bottleneck")
             .conv_bn(ch, c3 + cfg.pool_scales.len() * ch, 3),
         lateral_convs: (0..last)
-            .map(|i| wp.pp("lateral_convs").pp(i).conv_bn(ch, cfg.stage_channels(i), 1))
+            .map(|i| {
+                wp.pp("lateral_convs")
+                    .pp(i)
+                    .conv_bn(ch, cfg.stage_channels(i), 1)
+            })
             .collect(),
         fpn_convs: (0..last)
             .map(|i| wp.pp("fpn_convs").pp(i).conv_bn(ch, ch, 3))

@@ -209,12 +209,10 @@ fn channel_embed(
     // The skip, scaled by the outer norm: norm(s) = a·s + b, its shift goes with the embed branch.
     let skip_key = format!("{}.residual", ce.name);
     let skip = match &ce.residual {
-        Some(residual) => {
-            convs::linear_from(g, store, &residual.name, c, xc, false, || {
-                let (a, _) = norm()?.scale_shift();
-                Ok(convs::params(store, residual)?.affine(&a, &vec![0.0; c]))
-            })?
-        }
+        Some(residual) => convs::linear_from(g, store, &residual.name, c, xc, false, || {
+            let (a, _) = norm()?.scale_shift();
+            Ok(convs::params(store, residual)?.affine(&a, &vec![0.0; c]))
+        })?,
         None => {
             // The identity skip becomes diag(a).
             convs::linear_from(
@@ -251,5 +249,12 @@ fn channel_embed(
         let shift: Vec<f64> = (0..c).map(|o| b4[o] * an[o] + bn[o]).collect();
         Ok(convs::params(store, e3)?.affine(&scale, &shift))
     })?;
-    gemm::linear_act(g, e, &e3w, Act::None, Some(skip), &format!("{}.out", fw.name))
+    gemm::linear_act(
+        g,
+        e,
+        &e3w,
+        Act::None,
+        Some(skip),
+        &format!("{}.out", fw.name),
+    )
 }

@@ -74,7 +74,12 @@ pub fn weights(wp: &WeightPath, cfg: &DcirConfig) -> RefinementWeights {
     let cspn = wp.pp("cspn");
     let head = |name: &str, cin: usize| CspnHead {
         first: cspn.pp(name).pp(0).pp("conv").conv_bn(cr, cin, 3),
-        second: cspn.pp(name).pp(1).pp("conv").pp("conv").conv(nk, cr, 3, true),
+        second: cspn
+            .pp(name)
+            .pp(1)
+            .pp("conv")
+            .pp("conv")
+            .conv(nk, cr, 3, true),
     };
     RefinementWeights {
         neck_reduce: wp.pp("neck_reduce").conv_bn(cr, cfg.decoder_channels, 1),
@@ -328,7 +333,14 @@ fn step_blend(
         convs::params(store, first)
     })?;
     let relu3 = ConvSpec::same(3, Act::Relu);
-    let t = conv::conv2d_cat(g, &[gmap.into(), hs.into()], None, &wc, relu3, &first.module)?;
+    let t = conv::conv2d_cat(
+        g,
+        &[gmap.into(), hs.into()],
+        None,
+        &wc,
+        relu3,
+        &first.module,
+    )?;
     let second = &convct.second;
     let wk = convs::conv(g, store, second, 4)?;
     let a_logits = conv::conv2d(g, t, &wk, ConvSpec::same(3, Act::None), &second.name)?;

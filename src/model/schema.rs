@@ -3,9 +3,9 @@
 //! module's own weight declaration (the one its builder reads through) is recorded here, so the
 //! list cannot drift from what the builders read.
 
+use super::backbone;
 use super::config::DcirConfig;
 use super::weight_path::WeightPath;
-use super::backbone;
 use std::cell::RefCell;
 use std::collections::BTreeMap;
 
@@ -104,4 +104,3 @@ mod tests {
         assert_eq!(parameter_count(&model(&DcirConfig::tiny())), 5_739_494);
     }
 }
-

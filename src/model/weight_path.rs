@@ -242,7 +242,10 @@ mod tests {
             ]
         );
         // A path that does not record declares the same names and records nothing.
-        let plain = WeightPath::new("decode_head").pp("fpn_convs").pp(2).conv_bn(8, 4, 3);
+        let plain = WeightPath::new("decode_head")
+            .pp("fpn_convs")
+            .pp(2)
+            .conv_bn(8, 4, 3);
         assert_eq!(plain.weight, l.weight);
         assert_eq!(schema.borrow().len(), 5);
         assert_eq!(WeightPath::new("").pp("norm0").path(), "norm0");

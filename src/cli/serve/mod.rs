@@ -75,7 +75,10 @@ pub fn serve(args: &ServeArgs) -> Result<ExitCode> {
     if !(args.timeout_s.is_finite() && args.timeout_s > 0.0) {
         return Err(Error::argument(
             "--timeout",
-            format!("must be a positive number of seconds, got {}", args.timeout_s),
+            format!(
+                "must be a positive number of seconds, got {}",
+                args.timeout_s
+            ),
         ));
     }
     if let Some(size) = args.size {
