@@ -1,6 +1,6 @@
 //! Loading PyTorch conv layers (Conv2d with an optional BatchNorm to fold) from a
-//! [`WeightStore`] into graph weights, by state-dict name. Packed weights are kept in the store,
-//! so graphs built later for other input sizes share them.
+//! [`WeightStore`] into graph weights, as their [`super::weight_path`] declarations name them.
+//! Packed weights are kept in the store, so graphs built later for other input sizes share them.
 
 use super::weight_path::{BatchNormSpec, ConvLayer};
 use super::WeightStore;
