@@ -213,17 +213,30 @@ struct Built {
     debug: Option<[TensorId; 3]>,
 }
 
+/// The graph a [`DepthCompleter`] runs for `options` with the network at `net_size` and the
+/// kernels of `profile`, planned for storage bindings of at most `binding_limit` bytes, before
+/// it is prepared on a device: building it needs none. For listing what a run dispatches.
+pub fn inference_graph(
+    net: &DcirNet,
+    options: &CompleterOptions,
+    profile: KernelProfile,
+    net_size: (usize, usize),
+    binding_limit: u64,
+) -> Result<Graph> {
+    Ok(build(profile, net, options, net_size, binding_limit)?.graph)
+}
+
 /// The whole inference of `options.frame` frames with the network at `(h, w)`, planned for
 /// bindings of at most `binding_limit` bytes.
 fn build(
-    ctx: &GpuContext,
+    profile: KernelProfile,
     net: &DcirNet,
     options: &CompleterOptions,
     (h, w): (usize, usize),
     binding_limit: u64,
 ) -> Result<Built> {
     let (fh, fw) = options.frame;
-    let mut g = Graph::new(ctx.profile());
+    let mut g = Graph::new(profile);
     g.set_binding_limit(binding_limit);
     g.set_stage("input");
     let rgb255 = g.input("rgb", &[fh * fw, 3]);
@@ -349,7 +362,7 @@ impl DepthCompleter {
         let limits = ctx.device().limits();
         let (built, net_size, size_reduction) = net_size::fit(start, source, |size| {
             let built = build(
-                &ctx,
+                ctx.profile(),
                 net,
                 options,
                 size,

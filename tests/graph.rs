@@ -44,28 +44,8 @@ fn block(
     )
     .unwrap();
     let y = layernorm::layer_norm(&mut g, x, &ln, 1e-5, "ln").unwrap();
-    let h = gemm::linear(
-        &mut g,
-        y,
-        &fc1,
-        gemm::Epilogue {
-            gelu: true,
-            residual: None,
-        },
-        "fc1",
-    )
-    .unwrap();
-    let z = gemm::linear(
-        &mut g,
-        h,
-        &fc2,
-        gemm::Epilogue {
-            gelu: false,
-            residual: Some(x),
-        },
-        "fc2",
-    )
-    .unwrap();
+    let h = gemm::linear(&mut g, y, &fc1, gemm::Epilogue::act(gemm::Act::Gelu), "fc1").unwrap();
+    let z = gemm::linear(&mut g, h, &fc2, gemm::Epilogue::residual(x), "fc2").unwrap();
     let z2 = elementwise::add(&mut g, z, y, "add1").unwrap();
     let z3 = elementwise::add(&mut g, z2, z, "add2").unwrap();
     let out = elementwise::add(&mut g, z3, z2, "add3").unwrap();
@@ -104,19 +84,19 @@ fn nodes_added_out_of_order_run_in_dependency_order() {
     g.push(
         "c",
         vec![Dispatch::new(key.clone(), [1, 1, 1])
-            .params_u32(&[8])
-            .read(1, b)
-            .read(2, b)
-            .write(5, c)],
+            .params(&elementwise::ElementwiseParams { n: 8 })
+            .bind(elementwise::slot::A, b)
+            .bind(elementwise::slot::B, b)
+            .bind(elementwise::slot::OUT, c)],
         8,
     );
     g.push(
         "b",
         vec![Dispatch::new(key, [1, 1, 1])
-            .params_u32(&[8])
-            .read(1, a)
-            .read(2, a)
-            .write(5, b)],
+            .params(&elementwise::ElementwiseParams { n: 8 })
+            .bind(elementwise::slot::A, a)
+            .bind(elementwise::slot::B, a)
+            .bind(elementwise::slot::OUT, b)],
         8,
     );
     g.mark_output(c);
@@ -160,14 +140,14 @@ fn too_many_workgroups_is_an_error_not_a_panic() {
     let mut g = Graph::new(KernelProfile::Cpu);
     let a = g.input("a", &[4]);
     let b = g.tensor("b", &[4], Layout::RowMajor);
-    let key = dcirnet::ops::elementwise::variants().remove(0);
+    let key = dcirnet::ops::elementwise::variants().remove(0).key;
     g.push(
         "wide",
         vec![Dispatch::new(key, [70_000, 1, 1])
-            .params_u32(&[4])
-            .read(1, a)
-            .read(2, a)
-            .write(5, b)],
+            .params(&elementwise::ElementwiseParams { n: 4 })
+            .bind(elementwise::slot::A, a)
+            .bind(elementwise::slot::B, a)
+            .bind(elementwise::slot::OUT, b)],
         4,
     );
     g.mark_output(b);

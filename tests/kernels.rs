@@ -46,7 +46,11 @@ fn check_gemm(profile: KernelProfile, case: &GemmCase, salt: u64) {
     let tr = g.input("residual", &[m, n]);
     let lw = gemm::linear_weight(&mut g, "fc", &w, n, k, case.bias.then_some(&b[..])).unwrap();
     let epi = gemm::Epilogue {
-        gelu: case.gelu,
+        act: if case.gelu {
+            gemm::Act::Gelu
+        } else {
+            gemm::Act::None
+        },
         residual: case.residual.then_some(tr),
     };
     let out = gemm::linear(&mut g, ta, &lw, epi, "fc").unwrap();

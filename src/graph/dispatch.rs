@@ -4,7 +4,7 @@
 
 use super::TensorId;
 use crate::context::BindingKind;
-use crate::shader::KernelKey;
+use crate::shader::{KernelKey, Slot};
 
 /// One tensor bound to a kernel.
 #[derive(Clone, Debug)]
@@ -40,32 +40,18 @@ impl Dispatch {
             workgroups,
         }
     }
-    /// Binds `tensor` for reading at `slot`.
-    pub fn read(mut self, slot: u32, tensor: TensorId) -> Self {
+    /// Binds `tensor` at `slot` (one of the kernel's named slots).
+    pub fn bind(mut self, slot: Slot, tensor: TensorId) -> Self {
         self.bindings.push(Binding {
-            slot,
+            slot: slot.binding,
             tensor,
-            kind: BindingKind::Read,
+            kind: slot.kind,
         });
         self
     }
-    /// Binds `tensor` for writing at `slot`.
-    pub fn write(mut self, slot: u32, tensor: TensorId) -> Self {
-        self.bindings.push(Binding {
-            slot,
-            tensor,
-            kind: BindingKind::Write,
-        });
-        self
-    }
-    /// Appends 32-bit unsigned parameters.
-    pub fn params_u32(mut self, values: &[u32]) -> Self {
-        self.params.extend_from_slice(values);
-        self
-    }
-    /// Appends 32-bit float parameters.
-    pub fn params_f32(mut self, values: &[f32]) -> Self {
-        self.params.extend(values.iter().map(|v| v.to_bits()));
+    /// Sets the parameter block: the kernel's uniform struct, as 32-bit words.
+    pub fn params<P: bytemuck::Pod>(mut self, params: &P) -> Self {
+        self.params = bytemuck::pod_collect_to_vec(bytemuck::bytes_of(params));
         self
     }
     /// The binding signature: uniform block first, then the bindings by slot.

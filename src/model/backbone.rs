@@ -9,7 +9,7 @@ use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::attention::{window_attention, WindowGrid};
-use crate::ops::gemm::{linear, Epilogue};
+use crate::ops::gemm::{linear, Act, Epilogue};
 use crate::ops::layernorm::{layer_norm, normalize, EPS};
 use crate::ops::space_to_depth::space_to_depth;
 
@@ -227,10 +227,7 @@ fn swin_block(
         g,
         attn,
         &proj,
-        Epilogue {
-            gelu: false,
-            residual: Some(x),
-        },
+        Epilogue::residual(x),
         &format!("{name}.attn.proj"),
     )?;
     let y = normalize(g, x, c, EPS, &format!("{name}.norm2"))?;
@@ -249,10 +246,7 @@ fn swin_block(
         g,
         y,
         &fc1,
-        Epilogue {
-            gelu: true,
-            residual: None,
-        },
+        Epilogue::act(Act::Gelu),
         &format!("{name}.mlp.fc1"),
     )?;
     let fc2 = layers::linear(g, store, &format!("{name}.mlp.fc2"), c, hidden, true, None)?;
@@ -260,10 +254,7 @@ fn swin_block(
         g,
         y,
         &fc2,
-        Epilogue {
-            gelu: false,
-            residual: Some(x),
-        },
+        Epilogue::residual(x),
         &format!("{name}.mlp.fc2"),
     )
 }

@@ -11,7 +11,7 @@ use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvSpec, Segment};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Act, Epilogue};
 use crate::ops::resize;
 
 const PREFIX: &str = "decode_head_depth_restoration";
@@ -94,7 +94,7 @@ pub fn decoder(
             bn: Some(&bn),
         };
         let w = convs::linear_1x1(g, store, &l)?;
-        lat.push(gemm::linear_act(g, t, &w, Act::Relu, None, &conv)?);
+        lat.push(gemm::linear(g, t, &w, Epilogue::act(Act::Relu), &conv)?);
     }
 
     // PSP on P3: pooled maps through 1x1 ConvModules, then the 3x3 bottleneck over
@@ -113,7 +113,7 @@ pub fn decoder(
             bn: Some(&bn),
         };
         let w = convs::linear_1x1(g, store, &l)?;
-        inputs.push(gemm::linear_act(g, pooled, &w, Act::Relu, None, &conv)?.into());
+        inputs.push(gemm::linear(g, pooled, &w, Epilogue::act(Act::Relu), &conv)?.into());
     }
     let cin = c3 + cfg.pool_scales.len() * ch;
     let (conv, bn, shape) = module("bottleneck", ch, cin, 3);

@@ -15,7 +15,7 @@ use crate::graph::{Graph, Layout, TensorId};
 use crate::ops::conv::ConvParams;
 use crate::ops::depthwise;
 use crate::ops::fusion_gate::{self, Gate, Mode};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Epilogue};
 
 fn gate_of(cfg: &DcirConfig) -> Gate {
     match cfg.fusion_gate {
@@ -142,7 +142,7 @@ pub fn fusion(
             )?
         }
     };
-    let skip = gemm::linear_act(g, x, &skip, Act::None, None, &format!("{ce}.residual"))?;
+    let skip = gemm::linear(g, x, &skip, Epilogue::default(), &format!("{ce}.residual"))?;
     let e0_key = format!("{ce}.channel_embed.0");
     let e0 = convs::linear_from(
         g,
@@ -153,7 +153,7 @@ pub fn fusion(
         true,
         plain(e0_key.clone(), xc, true),
     )?;
-    let e = gemm::linear_act(g, x, &e0, Act::None, None, &e0_key)?;
+    let e = gemm::linear(g, x, &e0, Epilogue::default(), &e0_key)?;
     let dw_name = format!("{ce}.channel_embed.1");
     let dw = depthwise::depthwise_weight(
         g,
@@ -171,6 +171,6 @@ pub fn fusion(
         let shift: Vec<f64> = (0..c).map(|o| b4[o] * an[o] + bn[o]).collect();
         Ok(make3()?.affine(&scale, &shift))
     })?;
-    let p = gemm::linear_act(g, e, &e3, Act::None, Some(skip), &format!("{pre}.out"))?;
+    let p = gemm::linear(g, e, &e3, Epilogue::residual(skip), &format!("{pre}.out"))?;
     Ok(p)
 }

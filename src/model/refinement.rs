@@ -14,7 +14,7 @@ use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvParams, ConvSpec, Segment};
 use crate::ops::cspn::{self, Head, PropagationInputs};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Act, Epilogue};
 use crate::ops::{pixel, resize};
 
 const PREFIX: &str = "refine";
@@ -86,7 +86,7 @@ pub fn refinement(
             bn: Some(&bn),
         },
     )?;
-    let r = gemm::linear_act(g, f_dec, &reduce, Act::Relu, None, &name)?;
+    let r = gemm::linear(g, f_dec, &reduce, Epilogue::act(Act::Relu), &name)?;
     // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
     // faster here than reading up(r) through the resampling A-read next to a packed
     // [rgb, D0, raw] map (notes/kernels-heads.md).

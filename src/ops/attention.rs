@@ -2,7 +2,8 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// Side of an attention window.
 pub const WINDOW: usize = 7;
@@ -33,6 +34,41 @@ impl WindowGrid {
     }
 }
 
+/// The uniform block of `shaders/window_attention.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct WindowAttentionParams {
+    /// Rows of real tokens.
+    pub h: u32,
+    /// Columns of real tokens.
+    pub w: u32,
+    /// Rows after padding to whole windows.
+    pub hp: u32,
+    /// Columns after padding to whole windows.
+    pub wp: u32,
+    /// Channels (all heads).
+    pub c: u32,
+    /// Heads.
+    pub heads: u32,
+    /// Cyclic shift.
+    pub shift: u32,
+    /// Invocations: windows × heads × window tokens.
+    pub total: u32,
+}
+
+/// The bindings of `shaders/window_attention.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// `qkv` `[h·w, 3C]`.
+    pub const QKV: Slot = Slot::read(1);
+    /// The relative position bias table.
+    pub const RPB: Slot = Slot::read(2);
+    /// The qkv bias `[3C]`.
+    pub const QKV_BIAS: Slot = Slot::read(3);
+    /// The attention output `[h·w, C]`.
+    pub const OUT: Slot = Slot::write(5);
+}
+
 fn kernel(head_dim: usize) -> KernelKey {
     let mut d = Defines::new();
     d.set("HD", head_dim as u32)
@@ -41,8 +77,19 @@ fn kernel(head_dim: usize) -> KernelKey {
 }
 
 /// Every variant, for validation (Swin-T and the tiny configuration use head_dim 32).
-pub fn variants() -> Vec<KernelKey> {
-    vec![kernel(32), kernel(16)]
+pub fn variants() -> Vec<KernelVariant> {
+    [kernel(32), kernel(16)]
+        .into_iter()
+        .map(|key| KernelVariant {
+            key,
+            interface: KernelInterface::new::<WindowAttentionParams>(&[
+                slot::QKV,
+                slot::RPB,
+                slot::QKV_BIAS,
+                slot::OUT,
+            ]),
+        })
+        .collect()
 }
 
 /// Window attention over `qkv` `[h·w, 3C]` (q pre-scaled by `head_dim^-0.5`), with the relative
@@ -87,20 +134,20 @@ pub fn window_attention(
     let out = g.tensor(label, &[h * w, c], Layout::Hwc);
     let total = grid_.windows() * heads * WINDOW * WINDOW;
     let d = Dispatch::new(kernel(head_dim), grid(groups(total, 64)))
-        .params_u32(&[
-            h as u32,
-            w as u32,
-            grid_.hp() as u32,
-            grid_.wp() as u32,
-            c as u32,
-            heads as u32,
-            shift as u32,
-            total as u32,
-        ])
-        .read(1, qkv)
-        .read(2, rpb)
-        .read(3, qkv_bias)
-        .write(5, out);
+        .params(&WindowAttentionParams {
+            h: h as u32,
+            w: w as u32,
+            hp: grid_.hp() as u32,
+            wp: grid_.wp() as u32,
+            c: c as u32,
+            heads: heads as u32,
+            shift: shift as u32,
+            total: total as u32,
+        })
+        .bind(slot::QKV, qkv)
+        .bind(slot::RPB, rpb)
+        .bind(slot::QKV_BIAS, qkv_bias)
+        .bind(slot::OUT, out);
     // QK^T and AV over every window position, as the MAC tables count them.
     let flops = 2 * 2 * grid_.windows() * heads * 49 * 49 * head_dim;
     g.push(label, vec![d], flops as u64);

@@ -488,11 +488,13 @@ pub fn conv2d_cat(
             avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
             cvec4: n % 4 == 0,
         };
+        let (bias, residual) = if last {
+            (w.bias, spec.residual)
+        } else {
+            (None, None)
+        };
+        let act = if last { spec.act } else { Act::None };
         let params = GemmParams {
-            m: m as u32,
-            n: n as u32,
-            k: count as u32,
-            ldb: ldb as u32,
             in_h: gh as u32,
             in_w: gw as u32,
             out_w: ow as u32,
@@ -503,23 +505,20 @@ pub fn conv2d_cat(
             b_tap: w.b_tap as u32,
             x_stride: c as u32,
             x_off: off as u32,
-            accum: pos > 0,
+            accum: (pos > 0) as u32,
             src_h: h as u32,
             src_w: wd as u32,
             scale_y: h as f32 / gh as f32,
             scale_x: wd as f32 / gw as f32,
             b_off: b_offs[i] as u32,
-            bias: last && w.bias.is_some(),
-            act: if last { spec.act } else { Act::None },
-            residual: last && spec.residual.is_some(),
-        };
+            ..GemmParams::new(m, n, count, ldb)
+        }
+        .with_epilogue(bias.is_some(), act, residual.is_some());
         let d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
-            .params_u32(&params.words())
-            .read(1, inputs[i].tensor)
-            .read(2, w.w);
-        let bias = w.bias.filter(|_| params.bias);
-        let residual = spec.residual.filter(|_| params.residual);
-        dispatches.push(gemm::bind_epilogue(d, bias, residual, w.w).write(5, out));
+            .params(&params)
+            .bind(gemm::slot::A, inputs[i].tensor)
+            .bind(gemm::slot::B, w.w);
+        dispatches.push(gemm::bind_epilogue(d, bias, residual, w.w).bind(gemm::slot::C, out));
     }
     let flops = 2 * (m * w.cout * w.kh * w.kw * w.cin()) as u64;
     g.push(label, dispatches, flops);

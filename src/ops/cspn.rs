@@ -4,7 +4,8 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// The ε of the l1 normalisation: `a / (Σ|a| + 1e-6)`.
 pub const AFFINITY_EPS: f32 = 1e-6;
@@ -17,6 +18,72 @@ pub struct Kernels {
     pub tensor: TensorId,
     /// The kernel sizes, in packing order.
     pub ks: [usize; 3],
+}
+
+/// The uniform block of `shaders/affinity.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct AffinityParams {
+    /// Pixels.
+    pub npix: u32,
+    /// Raw weights of the head: k² − 1.
+    pub n: u32,
+    /// Pixel stride of the head's tensor, in floats.
+    pub x_stride: u32,
+    /// The head's first channel.
+    pub x_off: u32,
+    /// Pixel stride of the packed kernels, in floats.
+    pub y_stride: u32,
+    /// The kernel's first channel in the packed kernels.
+    pub y_off: u32,
+    /// Zero channels written after the kernel.
+    pub y_pad: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/affinity.wgsl`.
+pub mod affinity_slot {
+    use crate::shader::Slot;
+    /// The head's raw weights.
+    pub const A: Slot = Slot::read(1);
+    /// The packed kernels.
+    pub const KERN: Slot = Slot::write(5);
+}
+
+/// The uniform block of `shaders/propagate.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct PropagateParams {
+    /// Rows.
+    pub h: u32,
+    /// Columns.
+    pub w: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _a: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _b: u32,
+}
+
+/// The bindings of `shaders/propagate.wgsl`.
+pub mod propagate_slot {
+    use crate::shader::Slot;
+    /// `INIT`: the coarse depth D0 every state starts from.
+    pub const D0: Slot = Slot::read(1);
+    /// The states before the step.
+    pub const STATE: Slot = Slot::read(1);
+    /// The packed kernels.
+    pub const KERN: Slot = Slot::read(2);
+    /// The confidence φ.
+    pub const PHI: Slot = Slot::read(3);
+    /// The raw depth, re-embedded every step.
+    pub const RAW: Slot = Slot::read(4);
+    /// The states after the step (`INIT`: the first states).
+    pub const NEXT: Slot = Slot::write(5);
+    /// `MIX`: the kernel-size weights β.
+    pub const BETA: Slot = Slot::read(6);
+    /// `MIX`: `Σ β_k D_k` after the step.
+    pub const MIXED: Slot = Slot::write(7);
 }
 
 fn affinity_key() -> KernelKey {
@@ -49,12 +116,28 @@ fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
     KernelKey::new("propagate", d)
 }
 
+fn propagate_interface(flag: Option<&str>) -> KernelInterface {
+    use propagate_slot::*;
+    let slots: &[_] = match flag {
+        Some("INIT") => &[D0, NEXT],
+        Some("MIX") => &[STATE, KERN, PHI, RAW, NEXT, BETA, MIXED],
+        _ => &[STATE, KERN, PHI, RAW, NEXT],
+    };
+    KernelInterface::new::<PropagateParams>(slots)
+}
+
 /// Every variant, for validation (the paper's kernel sizes 3, 5, 7 and one other set).
-pub fn variants() -> Vec<KernelKey> {
-    let mut v = vec![affinity_key()];
+pub fn variants() -> Vec<KernelVariant> {
+    let mut v = vec![KernelVariant {
+        key: affinity_key(),
+        interface: KernelInterface::new::<AffinityParams>(&[affinity_slot::A, affinity_slot::KERN]),
+    }];
     for ks in [[3, 5, 7], [3, 3, 5]] {
         for f in [Some("INIT"), None, Some("MIX")] {
-            v.push(propagate_key(ks, f));
+            v.push(KernelVariant {
+                key: propagate_key(ks, f),
+                interface: propagate_interface(f),
+            });
         }
     }
     v
@@ -117,18 +200,18 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
         let pad = if j == 2 { stride - taps } else { 0 };
         ds.push(
             Dispatch::new(affinity_key(), grid(groups(n, 256)))
-                .params_u32(&[
-                    n as u32,
-                    hd.count as u32,
-                    c as u32,
-                    hd.offset as u32,
-                    stride as u32,
-                    off as u32,
-                    pad as u32,
-                    0,
-                ])
-                .read(1, hd.tensor)
-                .write(5, out),
+                .params(&AffinityParams {
+                    npix: n as u32,
+                    n: hd.count as u32,
+                    x_stride: c as u32,
+                    x_off: hd.offset as u32,
+                    y_stride: stride as u32,
+                    y_off: off as u32,
+                    y_pad: pad as u32,
+                    _pad: 0,
+                })
+                .bind(affinity_slot::A, hd.tensor)
+                .bind(affinity_slot::KERN, out),
         );
         off += ks[j] * ks[j];
     }
@@ -194,11 +277,17 @@ pub fn propagate(
     let last = g.tensor(&format!("{label}.last"), &[h, w, 1], Layout::Hwc);
     let wg = grid(groups(n, 256));
     let step_wg = grid(groups(h * w.div_ceil(PROPAGATE_PX), 256));
-    let params = [h as u32, w as u32, 0, 0];
+    use propagate_slot::*;
+    let params = PropagateParams {
+        h: h as u32,
+        w: w as u32,
+        _a: 0,
+        _b: 0,
+    };
     let mut ds = vec![Dispatch::new(propagate_key(ks, Some("INIT")), wg)
-        .params_u32(&params)
-        .read(1, inp.d0)
-        .write(5, states[0])];
+        .params(&params)
+        .bind(D0, inp.d0)
+        .bind(NEXT, states[0])];
     for t in 1..=steps {
         let out_mix = if t == steps {
             Some(last)
@@ -208,14 +297,14 @@ pub fn propagate(
             None
         };
         let mut d = Dispatch::new(propagate_key(ks, out_mix.map(|_| "MIX")), step_wg)
-            .params_u32(&params)
-            .read(1, states[(t - 1) % 2])
-            .read(2, inp.kernels.tensor)
-            .read(3, inp.phi)
-            .read(4, inp.raw)
-            .write(5, states[t % 2]);
+            .params(&params)
+            .bind(STATE, states[(t - 1) % 2])
+            .bind(KERN, inp.kernels.tensor)
+            .bind(PHI, inp.phi)
+            .bind(RAW, inp.raw)
+            .bind(NEXT, states[t % 2]);
         if let Some(m) = out_mix {
-            d = d.read(6, inp.beta).write(7, m);
+            d = d.bind(BETA, inp.beta).bind(MIXED, m);
         }
         ds.push(d);
     }

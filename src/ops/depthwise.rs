@@ -3,7 +3,8 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// A depthwise 3×3 layer's weights, re-laid out to `[9, C]`.
 #[derive(Clone, Copy, Debug)]
@@ -16,6 +17,33 @@ pub struct DepthwiseWeight {
     pub c: usize,
 }
 
+/// The uniform block of `shaders/depthwise.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct DepthwiseParams {
+    /// Rows of the map.
+    pub h: u32,
+    /// Columns of the map.
+    pub w: u32,
+    /// Channels.
+    pub c: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/depthwise.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The input map.
+    pub const X: Slot = Slot::read(1);
+    /// The weights `[9, C]`.
+    pub const WEIGHT: Slot = Slot::read(2);
+    /// The bias `[C]`.
+    pub const BIAS: Slot = Slot::read(3);
+    /// The output map.
+    pub const Y: Slot = Slot::write(5);
+}
+
 fn kernel(vec4: bool, relu: bool) -> KernelKey {
     let mut d = Defines::new();
     d.flag_if("VEC4", vec4).flag_if("RELU", relu);
@@ -23,8 +51,18 @@ fn kernel(vec4: bool, relu: bool) -> KernelKey {
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    (0..4).map(|b| kernel(b & 1 != 0, b & 2 != 0)).collect()
+pub fn variants() -> Vec<KernelVariant> {
+    (0..4)
+        .map(|b| KernelVariant {
+            key: kernel(b & 1 != 0, b & 2 != 0),
+            interface: KernelInterface::new::<DepthwiseParams>(&[
+                slot::X,
+                slot::WEIGHT,
+                slot::BIAS,
+                slot::Y,
+            ]),
+        })
+        .collect()
 }
 
 /// Re-lays out a PyTorch depthwise weight `[C, 1, 3, 3]` (and bias `[C]`).
@@ -88,11 +126,16 @@ pub fn depthwise3x3(
     let lanes = if vec4 { 4 } else { 1 };
     let out = g.tensor(label, &[h, wd, c], Layout::Hwc);
     let d = Dispatch::new(kernel(vec4, relu), grid(groups(h * wd * c / lanes, 256)))
-        .params_u32(&[h as u32, wd as u32, c as u32, 0])
-        .read(1, x)
-        .read(2, w.w)
-        .read(3, w.bias)
-        .write(5, out);
+        .params(&DepthwiseParams {
+            h: h as u32,
+            w: wd as u32,
+            c: c as u32,
+            _pad: 0,
+        })
+        .bind(slot::X, x)
+        .bind(slot::WEIGHT, w.w)
+        .bind(slot::BIAS, w.bias)
+        .bind(slot::Y, out);
     g.push(label, vec![d], (18 * h * wd * c) as u64);
     Ok(out)
 }

@@ -2,7 +2,27 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
+
+/// The uniform block of `shaders/elementwise.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ElementwiseParams {
+    /// Elements.
+    pub n: u32,
+}
+
+/// The bindings of `shaders/elementwise.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The first operand.
+    pub const A: Slot = Slot::read(1);
+    /// The second operand.
+    pub const B: Slot = Slot::read(2);
+    /// The result.
+    pub const OUT: Slot = Slot::write(5);
+}
 
 fn kernel(op: &str, n: usize) -> KernelKey {
     let mut d = Defines::new();
@@ -10,9 +30,19 @@ fn kernel(op: &str, n: usize) -> KernelKey {
     KernelKey::new("elementwise", d)
 }
 
+fn interface() -> KernelInterface {
+    KernelInterface::new::<ElementwiseParams>(&[slot::A, slot::B, slot::OUT])
+}
+
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    vec![kernel("ADD", 4), kernel("ADD", 3)]
+pub fn variants() -> Vec<KernelVariant> {
+    [kernel("ADD", 4), kernel("ADD", 3)]
+        .into_iter()
+        .map(|key| KernelVariant {
+            key,
+            interface: interface(),
+        })
+        .collect()
 }
 
 /// `a + b`, for tensors of the same shape.
@@ -29,10 +59,10 @@ pub fn add(g: &mut Graph, a: TensorId, b: TensorId, label: &str) -> Result<Tenso
     let out = g.tensor(label, &shape, g.info(a).layout);
     let lanes = if n.is_multiple_of(4) { 4 } else { 1 };
     let d = Dispatch::new(kernel("ADD", n), grid(groups(n / lanes, 256)))
-        .params_u32(&[n as u32])
-        .read(1, a)
-        .read(2, b)
-        .write(5, out);
+        .params(&ElementwiseParams { n: n as u32 })
+        .bind(slot::A, a)
+        .bind(slot::B, b)
+        .bind(slot::OUT, out);
     g.push(label, vec![d], n as u64);
     Ok(out)
 }

@@ -12,7 +12,8 @@ use super::conv::{self, ConvParams, ConvSpec, ConvWeight, Segment};
 use super::gemm::Act;
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// How the fusion gates are computed (config `fusion_gate`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -34,6 +35,45 @@ pub enum Mode {
     Sum,
 }
 
+/// The uniform block of `shaders/fusion_gate.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct FusionGateParams {
+    /// Rows.
+    pub h: u32,
+    /// Columns.
+    pub w: u32,
+    /// Channels of R and D.
+    pub c: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/fusion_gate.wgsl`, by phase.
+pub mod slot {
+    use crate::shader::Slot;
+    /// `LOGITS`: the single-conv outputs.
+    pub const SINGLE: Slot = Slot::read(1);
+    /// `LOGITS`: the mix convs' weights.
+    pub const MIX: Slot = Slot::read(2);
+    /// `LOGITS`: the gate logits written.
+    pub const LOGITS_OUT: Slot = Slot::write(5);
+    /// `REDUCE`: the gate logits read.
+    pub const REDUCE_LOGITS: Slot = Slot::read(1);
+    /// `REDUCE`: the softmax statistics written.
+    pub const STATS_OUT: Slot = Slot::write(5);
+    /// `APPLY`: R.
+    pub const R: Slot = Slot::read(1);
+    /// `APPLY`: D.
+    pub const D: Slot = Slot::read(2);
+    /// `APPLY`: the gate logits.
+    pub const LOGITS: Slot = Slot::read(3);
+    /// `APPLY` with the softmax gate: the statistics.
+    pub const STATS: Slot = Slot::read(4);
+    /// `APPLY`: the gated features X.
+    pub const X: Slot = Slot::write(5);
+}
+
 fn key(phase: &str, gate: Gate, mode: Mode, vec4: bool) -> KernelKey {
     let mut d = Defines::new();
     d.flag(phase);
@@ -46,15 +86,29 @@ fn key(phase: &str, gate: Gate, mode: Mode, vec4: bool) -> KernelKey {
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
+pub fn variants() -> Vec<KernelVariant> {
+    let variant = |key, slots: &[_]| KernelVariant {
+        key,
+        interface: KernelInterface::new::<FusionGateParams>(slots),
+    };
     let mut v = vec![
-        key("LOGITS", Gate::Sigmoid, Mode::Concat, false),
-        key("REDUCE", Gate::Sigmoid, Mode::Concat, false),
+        variant(
+            key("LOGITS", Gate::Sigmoid, Mode::Concat, false),
+            &[slot::SINGLE, slot::MIX, slot::LOGITS_OUT],
+        ),
+        variant(
+            key("REDUCE", Gate::Sigmoid, Mode::Concat, false),
+            &[slot::REDUCE_LOGITS, slot::STATS_OUT],
+        ),
     ];
     for gate in [Gate::Sigmoid, Gate::Softmax] {
+        let slots: &[_] = match gate {
+            Gate::Sigmoid => &[slot::R, slot::D, slot::LOGITS, slot::X],
+            Gate::Softmax => &[slot::R, slot::D, slot::LOGITS, slot::STATS, slot::X],
+        };
         for mode in [Mode::Concat, Mode::Sum] {
             for vec4 in [false, true] {
-                v.push(key("APPLY", gate, mode, vec4));
+                v.push(variant(key("APPLY", gate, mode, vec4), slots));
             }
         }
     }
@@ -185,24 +239,29 @@ pub fn fusion_gate(
         )));
     }
     let n = h * w;
-    let params = [h as u32, w as u32, c as u32, 0];
+    let params = FusionGateParams {
+        h: h as u32,
+        w: w as u32,
+        c: c as u32,
+        _pad: 0,
+    };
     let logits = g.tensor(&format!("{label}.logits"), &[h, w, 4], Layout::Hwc);
     let xc = if mode == Mode::Concat { 2 * c } else { c };
     let out = g.tensor(label, &[h, w, xc], Layout::Hwc);
     let mut ds = vec![
         Dispatch::new(key("LOGITS", gate, mode, false), grid(groups(n, 256)))
-            .params_u32(&params)
-            .read(1, s)
-            .read(2, mix)
-            .write(5, logits),
+            .params(&params)
+            .bind(slot::SINGLE, s)
+            .bind(slot::MIX, mix)
+            .bind(slot::LOGITS_OUT, logits),
     ];
     let stats = (gate == Gate::Softmax).then(|| {
         let st = g.tensor(&format!("{label}.stats"), &[8], Layout::RowMajor);
         ds.push(
             Dispatch::new(key("REDUCE", gate, mode, false), [1, 1, 1])
-                .params_u32(&params)
-                .read(1, logits)
-                .write(5, st),
+                .params(&params)
+                .bind(slot::REDUCE_LOGITS, logits)
+                .bind(slot::STATS_OUT, st),
         );
         st
     });
@@ -212,14 +271,14 @@ pub fn fusion_gate(
         key("APPLY", gate, mode, vec4),
         grid(groups(n * c / lanes, 256)),
     )
-    .params_u32(&params)
-    .read(1, r)
-    .read(2, d)
-    .read(3, logits);
+    .params(&params)
+    .bind(slot::R, r)
+    .bind(slot::D, d)
+    .bind(slot::LOGITS, logits);
     if let Some(st) = stats {
-        apply = apply.read(4, st);
+        apply = apply.bind(slot::STATS, st);
     }
-    ds.push(apply.write(5, out));
+    ds.push(apply.bind(slot::X, out));
     g.push(label, ds, (n * (100 + 4 * c)) as u64);
     Ok(out)
 }

@@ -9,7 +9,8 @@
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// Rows of C per invocation of the CPU kernel: 24 × 16 outputs, twice as fast as 16 × 16 on
 /// lavapipe although it takes twice as long to compile (PERF.md).
@@ -86,13 +87,31 @@ pub fn linear_weight_packed(
     Ok(LinearWeight { w, bias, k, n })
 }
 
-/// What happens to each output of a GEMM before it is stored.
+/// What happens to each output of a GEMM before it is stored (after the bias, if the layer has
+/// one).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Epilogue {
-    /// Exact-erf GELU after the bias.
-    pub gelu: bool,
+    /// The activation after the bias.
+    pub act: Act,
     /// `[M, N]` tensor added last.
     pub residual: Option<TensorId>,
+}
+
+impl Epilogue {
+    /// `act` alone.
+    pub fn act(act: Act) -> Self {
+        Epilogue {
+            act,
+            residual: None,
+        }
+    }
+    /// `residual` added, no activation.
+    pub fn residual(residual: TensorId) -> Self {
+        Epilogue {
+            act: Act::None,
+            residual: Some(residual),
+        }
+    }
 }
 
 /// The activation of a GEMM or convolution epilogue (applied after the bias, before a residual).
@@ -168,7 +187,9 @@ impl Variant {
 }
 
 /// The uniform block of every GEMM kernel (`GemmParams` in `shaders/shared/epilogue.wgsl`).
-#[derive(Clone, Copy, Debug, Default)]
+/// Flags are `u32`, non-zero for set.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 pub struct GemmParams {
     /// Rows of C.
     pub m: u32,
@@ -199,7 +220,7 @@ pub struct GemmParams {
     /// First channel read from the input tensor.
     pub x_off: u32,
     /// Add the value already in C.
-    pub accum: bool,
+    pub accum: u32,
     /// RESAMPLE source rows.
     pub src_h: u32,
     /// RESAMPLE source columns.
@@ -210,45 +231,53 @@ pub struct GemmParams {
     pub scale_x: f32,
     /// First B row of this dispatch's channels inside each tap.
     pub b_off: u32,
-    /// Add the bias (binding 3).
-    pub bias: bool,
-    /// The activation.
-    pub act: Act,
-    /// Add the residual (binding 4) last.
-    pub residual: bool,
+    /// CPU profile: 16-column blocks of C per workgroup row ([`col_blocks`] of `n`).
+    pub col_blocks: u32,
+    /// Add the bias ([`slot::BIAS`]).
+    pub bias: u32,
+    /// The activation ([`Act`]'s code).
+    pub act: u32,
+    /// Add the residual ([`slot::RESIDUAL`]) last.
+    pub residual: u32,
 }
 
 impl GemmParams {
-    /// The 32-bit words of the uniform block, in declaration order (the CPU kernel's
-    /// `col_blocks` last, derived from `n`).
-    pub fn words(&self) -> Vec<u32> {
-        vec![
-            self.m,
-            self.n,
-            self.k,
-            self.ldb,
-            self.in_h,
-            self.in_w,
-            self.out_w,
-            self.kw,
-            self.ntaps,
-            self.stride,
-            self.pad,
-            self.b_tap,
-            self.x_stride,
-            self.x_off,
-            self.accum as u32,
-            self.src_h,
-            self.src_w,
-            self.scale_y.to_bits(),
-            self.scale_x.to_bits(),
-            self.b_off,
-            col_blocks(self.n as usize) as u32,
-            self.bias as u32,
-            self.act.code(),
-            self.residual as u32,
-        ]
+    /// A plain GEMM of C `m × n` over depth `k`, B of row stride `ldb`, with no epilogue.
+    pub fn new(m: usize, n: usize, k: usize, ldb: usize) -> Self {
+        GemmParams {
+            m: m as u32,
+            n: n as u32,
+            k: k as u32,
+            ldb: ldb as u32,
+            col_blocks: col_blocks(n) as u32,
+            ..Default::default()
+        }
     }
+
+    /// The same with the epilogue `act(· + bias) + residual`.
+    pub fn with_epilogue(self, bias: bool, act: Act, residual: bool) -> Self {
+        GemmParams {
+            bias: bias as u32,
+            act: act.code(),
+            residual: residual as u32,
+            ..self
+        }
+    }
+}
+
+/// The bindings shared by every GEMM kernel (`shaders/gemm_*.wgsl`, `shaders/shared/epilogue.wgsl`).
+pub mod slot {
+    use crate::shader::Slot;
+    /// A.
+    pub const A: Slot = Slot::read(1);
+    /// B.
+    pub const B: Slot = Slot::read(2);
+    /// The bias (always bound, read when [`super::GemmParams::bias`] is set).
+    pub const BIAS: Slot = Slot::read(3);
+    /// The residual (always bound, read when [`super::GemmParams::residual`] is set).
+    pub const RESIDUAL: Slot = Slot::read(4);
+    /// C.
+    pub const C: Slot = Slot::write(5);
 }
 
 /// 16-column blocks per workgroup row of the CPU kernel for `n` columns: 4 (the measured best
@@ -275,21 +304,21 @@ pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
     }
 }
 
-/// Binds a GEMM dispatch's bias (slot 3) and residual (slot 4). A GEMM kernel always declares
-/// both; where a dispatch has none, `filler` (any tensor the dispatch reads) is bound instead
-/// and never read, its parameters saying so.
+/// Binds a GEMM dispatch's bias and residual. A GEMM kernel always declares both; where a
+/// dispatch has none, `filler` (any tensor the dispatch reads) is bound instead and never read,
+/// its parameters saying so.
 pub fn bind_epilogue(
     d: Dispatch,
     bias: Option<TensorId>,
     residual: Option<TensorId>,
     filler: TensorId,
 ) -> Dispatch {
-    d.read(3, bias.unwrap_or(filler))
-        .read(4, residual.unwrap_or(filler))
+    d.bind(slot::BIAS, bias.unwrap_or(filler))
+        .bind(slot::RESIDUAL, residual.unwrap_or(filler))
 }
 
 /// Every variant, for validation: all A modes and vec4 flags.
-pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
+pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
     let vec_flags: &[(bool, bool)] = match profile {
         KernelProfile::Cpu => &[(false, false), (false, true), (true, false), (true, true)],
         KernelProfile::Gpu => &[(false, false)],
@@ -297,7 +326,16 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
     let mut v = Vec::new();
     for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
         for &(avec4, cvec4) in vec_flags {
-            v.push(Variant { a, avec4, cvec4 }.key(profile));
+            v.push(KernelVariant {
+                key: Variant { a, avec4, cvec4 }.key(profile),
+                interface: KernelInterface::new::<GemmParams>(&[
+                    slot::A,
+                    slot::B,
+                    slot::BIAS,
+                    slot::RESIDUAL,
+                    slot::C,
+                ]),
+            });
         }
     }
     v
@@ -311,19 +349,7 @@ pub fn linear(
     epilogue: Epilogue,
     label: &str,
 ) -> Result<TensorId> {
-    let act = if epilogue.gelu { Act::Gelu } else { Act::None };
-    linear_act(g, a, w, act, epilogue.residual, label)
-}
-
-/// [`linear`] with any activation: `act(a · w + bias) + residual`.
-pub fn linear_act(
-    g: &mut Graph,
-    a: TensorId,
-    w: &LinearWeight,
-    act: Act,
-    residual: Option<TensorId>,
-    label: &str,
-) -> Result<TensorId> {
+    let Epilogue { act, residual } = epilogue;
     let shape = g.shape(a).to_vec();
     let k = *shape.last().unwrap_or(&0);
     if k != w.k {
@@ -353,21 +379,13 @@ pub fn linear_act(
         cvec4: w.n.is_multiple_of(4),
     }
     .key(profile);
-    let params = GemmParams {
-        m: m as u32,
-        n: w.n as u32,
-        k: k as u32,
-        ldb: ldb as u32,
-        bias: w.bias.is_some(),
-        act,
-        residual: residual.is_some(),
-        ..Default::default()
-    };
+    let params =
+        GemmParams::new(m, w.n, k, ldb).with_epilogue(w.bias.is_some(), act, residual.is_some());
     let d = Dispatch::new(key, workgroups(profile, m, w.n))
-        .params_u32(&params.words())
-        .read(1, a)
-        .read(2, w.w);
-    let d = bind_epilogue(d, w.bias, residual, w.w).write(5, out);
+        .params(&params)
+        .bind(slot::A, a)
+        .bind(slot::B, w.w);
+    let d = bind_epilogue(d, w.bias, residual, w.w).bind(slot::C, out);
     g.push(label, vec![d], 2 * (m * k * w.n) as u64);
     Ok(out)
 }

@@ -3,7 +3,8 @@
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// PyTorch's default epsilon, used by Swin and SwinDRNet.
 pub const EPS: f32 = 1e-5;
@@ -43,6 +44,33 @@ pub fn norm_weight(g: &mut Graph, name: &str, gamma: &[f32], beta: &[f32]) -> Re
     Ok(NormWeight { gamma, beta, c })
 }
 
+/// The uniform block of `shaders/layernorm.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct LayerNormParams {
+    /// Rows normalised.
+    pub rows: u32,
+    /// Channels per row.
+    pub c: u32,
+    /// Added to the variance.
+    pub eps: f32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/layernorm.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The rows to normalise.
+    pub const X: Slot = Slot::read(1);
+    /// γ (not bound by the `NOAFFINE` variant).
+    pub const GAMMA: Slot = Slot::read(2);
+    /// β (not bound by the `NOAFFINE` variant).
+    pub const BETA: Slot = Slot::read(3);
+    /// The result.
+    pub const Y: Slot = Slot::write(5);
+}
+
 /// The kernel variant for rows of `c` channels; `affine` applies γ and β.
 pub fn kernel(profile: KernelProfile, c: usize, affine: bool) -> KernelKey {
     let mut d = Defines::new();
@@ -52,12 +80,24 @@ pub fn kernel(profile: KernelProfile, c: usize, affine: bool) -> KernelKey {
     KernelKey::new("layernorm", d)
 }
 
+fn interface(affine: bool) -> KernelInterface {
+    if affine {
+        KernelInterface::new::<LayerNormParams>(&[slot::X, slot::GAMMA, slot::BETA, slot::Y])
+    } else {
+        KernelInterface::new::<LayerNormParams>(&[slot::X, slot::Y])
+    }
+}
+
 /// Every variant, for validation.
-pub fn variants(profile: KernelProfile) -> Vec<KernelKey> {
+pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
     let mut v = Vec::new();
     for affine in [true, false] {
-        v.push(kernel(profile, 4, affine));
-        v.push(kernel(profile, 3, affine));
+        for c in [4, 3] {
+            v.push(KernelVariant {
+                key: kernel(profile, c, affine),
+                interface: interface(affine),
+            });
+        }
     }
     v
 }
@@ -102,13 +142,16 @@ fn norm(
         KernelProfile::Gpu => grid(rows as u32),
     };
     let mut d = Dispatch::new(kernel(profile, c, w.is_some()), wg)
-        .params_u32(&[rows as u32, c as u32])
-        .params_f32(&[eps])
-        .params_u32(&[0])
-        .read(1, x);
+        .params(&LayerNormParams {
+            rows: rows as u32,
+            c: c as u32,
+            eps,
+            _pad: 0,
+        })
+        .bind(slot::X, x);
     if let Some(w) = w {
-        d = d.read(2, w.gamma).read(3, w.beta);
+        d = d.bind(slot::GAMMA, w.gamma).bind(slot::BETA, w.beta);
     }
-    g.push(label, vec![d.write(5, out)], 8 * (rows * c) as u64);
+    g.push(label, vec![d.bind(slot::Y, out)], 8 * (rows * c) as u64);
     Ok(out)
 }

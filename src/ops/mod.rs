@@ -1,6 +1,7 @@
 //! The kernels, one Rust file per kernel family (and one WGSL file per family and profile in
 //! `shaders/`). Each op function adds a node to a [`Graph`](crate::graph::Graph) and returns the
-//! tensor it writes; each family lists its shader variants for validation.
+//! tensor it writes; each family lists its shader variants for validation, each with the
+//! interface (uniform struct, named binding slots) its op dispatches it with.
 
 pub mod attention;
 pub mod conv;
@@ -17,11 +18,11 @@ pub mod space_to_depth;
 pub mod texture_io;
 
 use crate::context::KernelProfile;
-use crate::shader::KernelKey;
+use crate::shader::KernelVariant;
 
-/// Every shader variant that the ops can ask for, for both profiles: the naga test validates
-/// each one.
-pub fn all_variants() -> Vec<KernelKey> {
+/// Every shader variant that the ops can ask for, for both profiles, with its interface: the
+/// naga test validates each one and compares its interface with the WGSL's.
+pub fn all_variants() -> Vec<KernelVariant> {
     let mut v = Vec::new();
     for profile in KernelProfile::ALL {
         v.extend(gemm::variants(profile));

@@ -3,10 +3,44 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
 
 /// BP-Net's threshold of valid raw depth: `valid = depth_raw > 1e-3`.
 pub const VALID_THRESHOLD: f32 = 1e-3;
+
+/// The uniform block of `shaders/pixel.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct PixelParams {
+    /// Pixels.
+    pub npix: u32,
+    /// Channels used per pixel.
+    pub c: u32,
+    /// Pixel stride of the input, in floats.
+    pub x_stride: u32,
+    /// `SIGMOID_MASK`: raw depth above this is valid.
+    pub threshold: f32,
+}
+
+/// The bindings of `shaders/pixel.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The logits.
+    pub const X: Slot = Slot::read(1);
+    /// `SIGMOID_MASK`: the raw depth.
+    pub const RAW: Slot = Slot::read(2);
+    /// `BLEND`: the coarse depth D0.
+    pub const D0: Slot = Slot::read(2);
+    /// `BLEND`: the propagation's middle output.
+    pub const MID: Slot = Slot::read(3);
+    /// `BLEND`: the propagation's last output.
+    pub const LAST: Slot = Slot::read(4);
+    /// The per-channel result (α for `BLEND`).
+    pub const Y: Slot = Slot::write(5);
+    /// `BLEND`: the blended depth.
+    pub const OUT: Slot = Slot::write(6);
+}
 
 fn kernel(op: &str) -> KernelKey {
     let mut d = Defines::new();
@@ -15,8 +49,19 @@ fn kernel(op: &str) -> KernelKey {
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    vec![kernel("SOFTMAX"), kernel("SIGMOID_MASK"), kernel("BLEND")]
+pub fn variants() -> Vec<KernelVariant> {
+    let variant = |op, slots: &[_]| KernelVariant {
+        key: kernel(op),
+        interface: KernelInterface::new::<PixelParams>(slots),
+    };
+    vec![
+        variant("SOFTMAX", &[slot::X, slot::Y]),
+        variant("SIGMOID_MASK", &[slot::X, slot::RAW, slot::Y]),
+        variant(
+            "BLEND",
+            &[slot::X, slot::D0, slot::MID, slot::LAST, slot::Y, slot::OUT],
+        ),
+    ]
 }
 
 /// (pixels, channels per pixel) of a `[H, W, C]` map, checking `c <= C`.
@@ -29,8 +74,13 @@ fn pixels(g: &Graph, x: TensorId, c: usize, label: &str) -> Result<(usize, usize
     }
 }
 
-fn params(npix: usize, c: usize, stride: usize, threshold: f32) -> Vec<u32> {
-    vec![npix as u32, c as u32, stride as u32, threshold.to_bits()]
+fn params(npix: usize, c: usize, stride: usize, threshold: f32) -> PixelParams {
+    PixelParams {
+        npix: npix as u32,
+        c: c as u32,
+        x_stride: stride as u32,
+        threshold,
+    }
 }
 
 /// Softmax over the first `c` channels of each pixel of `x` (`[H, W, C]`, C ≥ c); returns
@@ -39,9 +89,9 @@ pub fn softmax_channels(g: &mut Graph, x: TensorId, c: usize, label: &str) -> Re
     let (h, w, n, stride) = pixels(g, x, c, label)?;
     let out = g.tensor(label, &[h, w, c], Layout::Hwc);
     let d = Dispatch::new(kernel("SOFTMAX"), grid(groups(n, 256)))
-        .params_u32(&params(n, c, stride, 0.0))
-        .read(1, x)
-        .write(5, out);
+        .params(&params(n, c, stride, 0.0))
+        .bind(slot::X, x)
+        .bind(slot::Y, out);
     g.push(label, vec![d], (4 * n * c) as u64);
     Ok(out)
 }
@@ -64,10 +114,10 @@ pub fn sigmoid_mask(
     }
     let out = g.tensor(label, &[h, w, c], Layout::Hwc);
     let d = Dispatch::new(kernel("SIGMOID_MASK"), grid(groups(n, 256)))
-        .params_u32(&params(n, c, stride, threshold))
-        .read(1, x)
-        .read(2, raw)
-        .write(5, out);
+        .params(&params(n, c, stride, threshold))
+        .bind(slot::X, x)
+        .bind(slot::RAW, raw)
+        .bind(slot::Y, out);
     g.push(label, vec![d], (4 * n * c) as u64);
     Ok(out)
 }
@@ -93,13 +143,13 @@ pub fn blend(
     let alpha = g.tensor(&format!("{label}.alpha"), &[h, w, 3], Layout::Hwc);
     let out = g.tensor(label, &[h, w, 1], Layout::Hwc);
     let d = Dispatch::new(kernel("BLEND"), grid(groups(n, 256)))
-        .params_u32(&params(n, 3, stride, 0.0))
-        .read(1, logits)
-        .read(2, d0)
-        .read(3, m)
-        .read(4, l)
-        .write(5, alpha)
-        .write(6, out);
+        .params(&params(n, 3, stride, 0.0))
+        .bind(slot::X, logits)
+        .bind(slot::D0, d0)
+        .bind(slot::MID, m)
+        .bind(slot::LAST, l)
+        .bind(slot::Y, alpha)
+        .bind(slot::OUT, out);
     g.push(label, vec![d], (18 * n) as u64);
     Ok((alpha, out))
 }

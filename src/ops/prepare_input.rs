@@ -4,15 +4,59 @@
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
 use crate::model::input::DepthRange;
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
+
+/// The uniform block of `shaders/prepare_input.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct PrepareInputParams {
+    /// Rows of the camera frame.
+    pub src_h: u32,
+    /// Columns of the camera frame.
+    pub src_w: u32,
+    /// Rows at the network size.
+    pub dst_h: u32,
+    /// Columns at the network size.
+    pub dst_w: u32,
+    /// Raw depth below this (metres) becomes 0.
+    pub min_depth: f32,
+    /// Raw depth above this (metres) becomes 0.
+    pub max_depth: f32,
+    /// Pixels at the network size.
+    pub total: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/prepare_input.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The frame's RGB, 0..255.
+    pub const RGB255: Slot = Slot::read(1);
+    /// The frame's raw depth.
+    pub const DEPTH_IN: Slot = Slot::read(2);
+    /// RGB in [0, 1] at the network size.
+    pub const RGB: Slot = Slot::write(5);
+    /// Sanitised raw depth at the network size.
+    pub const DEPTH: Slot = Slot::write(6);
+}
 
 fn kernel() -> KernelKey {
     KernelKey::new("prepare_input", Defines::new())
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    vec![kernel()]
+pub fn variants() -> Vec<KernelVariant> {
+    vec![KernelVariant {
+        key: kernel(),
+        interface: KernelInterface::new::<PrepareInputParams>(&[
+            slot::RGB255,
+            slot::DEPTH_IN,
+            slot::RGB,
+            slot::DEPTH,
+        ]),
+    }]
 }
 
 /// The prepared inputs at the network size.
@@ -54,13 +98,20 @@ pub fn prepare_input(
     let dep = g.tensor("input.depth_raw", &[h * w, 1], Layout::Hwc);
     let total = h * w;
     let d = Dispatch::new(kernel(), grid(groups(total, 64)))
-        .params_u32(&[sh as u32, sw as u32, h as u32, w as u32])
-        .params_f32(&[range.min, range.max])
-        .params_u32(&[total as u32, 0])
-        .read(1, rgb255)
-        .read(2, depth)
-        .write(5, rgb)
-        .write(6, dep);
+        .params(&PrepareInputParams {
+            src_h: sh as u32,
+            src_w: sw as u32,
+            dst_h: h as u32,
+            dst_w: w as u32,
+            min_depth: range.min,
+            max_depth: range.max,
+            total: total as u32,
+            _pad: 0,
+        })
+        .bind(slot::RGB255, rgb255)
+        .bind(slot::DEPTH_IN, depth)
+        .bind(slot::RGB, rgb)
+        .bind(slot::DEPTH, dep);
     g.push("input", vec![d], 0);
     Ok(Prepared { rgb, depth: dep })
 }

@@ -4,7 +4,49 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
+
+/// The uniform block of `shaders/resize.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct ResizeParams {
+    /// Input rows.
+    pub in_h: u32,
+    /// Input columns.
+    pub in_w: u32,
+    /// Output rows.
+    pub out_h: u32,
+    /// Output columns.
+    pub out_w: u32,
+    /// Channels written.
+    pub nch: u32,
+    /// Channels read (those from `in_c` on are written as zero).
+    pub in_c: u32,
+    /// Pixel stride of the input, in floats.
+    pub x_stride: u32,
+    /// First input channel.
+    pub x_off: u32,
+    /// Pixel stride of the output, in floats.
+    pub y_stride: u32,
+    /// First output channel.
+    pub y_off: u32,
+    /// `in_h / out_h` in f32.
+    pub scale_y: f32,
+    /// `in_w / out_w` in f32.
+    pub scale_x: f32,
+}
+
+/// The bindings of `shaders/resize.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The input map.
+    pub const X: Slot = Slot::read(1);
+    /// `ADD`: the tensor added to the result.
+    pub const ADDEND: Slot = Slot::read(2);
+    /// The output map.
+    pub const Y: Slot = Slot::write(5);
+}
 
 fn kernel(pool: bool, add: bool, vec4: bool) -> KernelKey {
     let mut d = Defines::new();
@@ -15,10 +57,19 @@ fn kernel(pool: bool, add: bool, vec4: bool) -> KernelKey {
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
+pub fn variants() -> Vec<KernelVariant> {
     let mut v = Vec::new();
     for bits in 0..8u32 {
-        v.push(kernel(bits & 1 != 0, bits & 2 != 0, bits & 4 != 0));
+        let add = bits & 2 != 0;
+        let slots: &[_] = if add {
+            &[slot::X, slot::ADDEND, slot::Y]
+        } else {
+            &[slot::X, slot::Y]
+        };
+        v.push(KernelVariant {
+            key: kernel(bits & 1 != 0, add, bits & 4 != 0),
+            interface: KernelInterface::new::<ResizeParams>(slots),
+        });
     }
     v
 }
@@ -45,24 +96,25 @@ fn dispatch(
         kernel(pool, add.is_some(), vec4),
         grid(groups(oh * ow * nch / lanes, 256)),
     )
-    .params_u32(&[
-        h as u32,
-        w as u32,
-        oh as u32,
-        ow as u32,
-        nch as u32,
-        in_c as u32,
-        c as u32,
-        x_off as u32,
-        y_stride as u32,
-        y_off as u32,
-    ])
-    .params_f32(&[h as f32 / oh as f32, w as f32 / ow as f32])
-    .read(1, x);
+    .params(&ResizeParams {
+        in_h: h as u32,
+        in_w: w as u32,
+        out_h: oh as u32,
+        out_w: ow as u32,
+        nch: nch as u32,
+        in_c: in_c as u32,
+        x_stride: c as u32,
+        x_off: x_off as u32,
+        y_stride: y_stride as u32,
+        y_off: y_off as u32,
+        scale_y: h as f32 / oh as f32,
+        scale_x: w as f32 / ow as f32,
+    })
+    .bind(slot::X, x);
     if let Some(a) = add {
-        d = d.read(2, a);
+        d = d.bind(slot::ADDEND, a);
     }
-    d.write(5, y)
+    d.bind(slot::Y, y)
 }
 
 /// Bilinear resize of `x` (`[h, w, C]`) to `out_h × out_w`, plus `add` (of the output's shape)

@@ -2,15 +2,50 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
+use bytemuck::{Pod, Zeroable};
+
+/// The uniform block of `shaders/space_to_depth.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct SpaceToDepthParams {
+    /// Rows of the input grid.
+    pub h: u32,
+    /// Columns of the input grid.
+    pub w: u32,
+    /// Channels.
+    pub c: u32,
+    /// Block side.
+    pub b: u32,
+    /// Rows of the output grid.
+    pub ho: u32,
+    /// Columns of the output grid.
+    pub wo: u32,
+    /// Output elements.
+    pub total: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: u32,
+}
+
+/// The bindings of `shaders/space_to_depth.wgsl`.
+pub mod slot {
+    use crate::shader::Slot;
+    /// The input grid.
+    pub const X: Slot = Slot::read(1);
+    /// The gathered blocks.
+    pub const OUT: Slot = Slot::write(5);
+}
 
 fn kernel() -> KernelKey {
     KernelKey::new("space_to_depth", Defines::new())
 }
 
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    vec![kernel()]
+pub fn variants() -> Vec<KernelVariant> {
+    vec![KernelVariant {
+        key: kernel(),
+        interface: KernelInterface::new::<SpaceToDepthParams>(&[slot::X, slot::OUT]),
+    }]
 }
 
 /// `x` `[h·w, C]` (a grid of `h × w`) to `[ceil(h/b)·ceil(w/b), b·b·C]`, block element (dy, dx)
@@ -33,18 +68,18 @@ pub fn space_to_depth(
     let out = g.tensor(label, &[ho * wo, b * b * c], Layout::Hwc);
     let total = ho * wo * b * b * c;
     let d = Dispatch::new(kernel(), grid(groups(total, 256)))
-        .params_u32(&[
-            h as u32,
-            w as u32,
-            c as u32,
-            b as u32,
-            ho as u32,
-            wo as u32,
-            total as u32,
-            0,
-        ])
-        .read(1, x)
-        .write(5, out);
+        .params(&SpaceToDepthParams {
+            h: h as u32,
+            w: w as u32,
+            c: c as u32,
+            b: b as u32,
+            ho: ho as u32,
+            wo: wo as u32,
+            total: total as u32,
+            _pad: 0,
+        })
+        .bind(slot::X, x)
+        .bind(slot::OUT, out);
     g.push(label, vec![d], 0);
     Ok(out)
 }

@@ -2,10 +2,38 @@
 //! textures into the buffers of the input stage, and the completed depth into an R32Float
 //! storage texture. These run outside the graph (textures are per frame), in the same encoder.
 
-use crate::context::{BindingKind, GpuContext, Pipeline};
+use crate::context::{GpuContext, Pipeline};
 use crate::error::{Error, Result};
-use crate::shader::{Defines, KernelKey};
+use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant, Slot};
+use bytemuck::{Pod, Zeroable};
 use std::sync::Arc;
+
+/// The uniform block of `shaders/texture_io.wgsl` (`Params`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+pub struct TextureIoParams {
+    /// Frame columns.
+    pub w: u32,
+    /// Frame rows.
+    pub h: u32,
+}
+
+/// The bindings of `shaders/texture_io.wgsl`, by direction.
+pub mod slot {
+    use crate::shader::Slot;
+    /// `FROM_TEXTURE`: the host's RGB texture.
+    pub const RGB_TEX: Slot = Slot::texture(1);
+    /// `FROM_TEXTURE`: the host's raw-depth texture.
+    pub const DEPTH_TEX: Slot = Slot::texture(2);
+    /// `FROM_TEXTURE`: RGB 0..255, the input stage's buffer.
+    pub const RGB255: Slot = Slot::write(5);
+    /// `FROM_TEXTURE`: raw depth, the input stage's buffer.
+    pub const DEPTH_OUT: Slot = Slot::write(6);
+    /// `TO_TEXTURE`: the completed depth.
+    pub const DEPTH: Slot = Slot::read(1);
+    /// `TO_TEXTURE`: the R32Float texture written.
+    pub const OUT_TEX: Slot = Slot::storage_texture(5);
+}
 
 fn kernel(to_texture: bool, srgb: bool) -> KernelKey {
     let mut d = Defines::new();
@@ -15,13 +43,24 @@ fn kernel(to_texture: bool, srgb: bool) -> KernelKey {
     KernelKey::new("texture_io", d)
 }
 
+fn interface(to_texture: bool) -> KernelInterface {
+    use slot::*;
+    if to_texture {
+        KernelInterface::new::<TextureIoParams>(&[DEPTH, OUT_TEX])
+    } else {
+        KernelInterface::new::<TextureIoParams>(&[RGB_TEX, DEPTH_TEX, RGB255, DEPTH_OUT])
+    }
+}
+
 /// Every variant, for validation.
-pub fn variants() -> Vec<KernelKey> {
-    vec![
-        kernel(false, false),
-        kernel(false, true),
-        kernel(true, false),
-    ]
+pub fn variants() -> Vec<KernelVariant> {
+    [(false, false), (false, true), (true, false)]
+        .into_iter()
+        .map(|(to_texture, srgb)| KernelVariant {
+            key: kernel(to_texture, srgb),
+            interface: interface(to_texture),
+        })
+        .collect()
 }
 
 /// The RGB texture formats the embedding API reads.
@@ -52,22 +91,20 @@ fn buffer(buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindingResourc
 impl TextureIo {
     /// Builds the pipelines for frames of `width × height`.
     pub fn new(ctx: &GpuContext, (width, height): (u32, u32)) -> Result<Self> {
-        let from_sig = [
-            (0, BindingKind::Uniform),
-            (1, BindingKind::Texture),
-            (2, BindingKind::Texture),
-            (5, BindingKind::Write),
-            (6, BindingKind::Write),
-        ];
-        let to_sig = [
-            (0, BindingKind::Uniform),
-            (1, BindingKind::Read),
-            (5, BindingKind::StorageTextureR32),
-        ];
+        let from_sig = interface(false).bindings;
+        let to_sig = interface(true).bindings;
         let device = ctx.device();
+        // A uniform binding takes at least 16 bytes: the block, then zeros.
+        let mut block = [0u8; 16];
+        block[..std::mem::size_of::<TextureIoParams>()].copy_from_slice(bytemuck::bytes_of(
+            &TextureIoParams {
+                w: width,
+                h: height,
+            },
+        ));
         let params = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("dcirnet/texture-io-params"),
-            size: 16,
+            size: block.len() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: true,
         });
@@ -78,7 +115,7 @@ impl TextureIo {
                 action: "mapping texture parameters".into(),
                 reason: e.to_string(),
             })?
-            .copy_from_slice(bytemuck::cast_slice(&[width, height, 0, 0]));
+            .copy_from_slice(&block);
         params.unmap();
         Ok(TextureIo {
             from_unorm: ctx
@@ -105,7 +142,7 @@ impl TextureIo {
         encoder: &mut wgpu::CommandEncoder,
         label: &str,
         pipeline: &Pipeline,
-        entries: [(u32, wgpu::BindingResource<'_>); N],
+        entries: [(Slot, wgpu::BindingResource<'_>); N],
     ) {
         let mut all = vec![wgpu::BindGroupEntry {
             binding: 0,
@@ -114,7 +151,10 @@ impl TextureIo {
         all.extend(
             entries
                 .into_iter()
-                .map(|(binding, resource)| wgpu::BindGroupEntry { binding, resource }),
+                .map(|(slot, resource)| wgpu::BindGroupEntry {
+                    binding: slot.binding,
+                    resource,
+                }),
         );
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(label),
@@ -147,10 +187,13 @@ impl TextureIo {
             &self.from_unorm
         };
         let entries = [
-            (1, wgpu::BindingResource::TextureView(rgb)),
-            (2, wgpu::BindingResource::TextureView(depth)),
-            (5, buffer(rgb255.0, rgb255.1, rgb255.2)),
-            (6, buffer(depth_out.0, depth_out.1, depth_out.2)),
+            (slot::RGB_TEX, wgpu::BindingResource::TextureView(rgb)),
+            (slot::DEPTH_TEX, wgpu::BindingResource::TextureView(depth)),
+            (slot::RGB255, buffer(rgb255.0, rgb255.1, rgb255.2)),
+            (
+                slot::DEPTH_OUT,
+                buffer(depth_out.0, depth_out.1, depth_out.2),
+            ),
         ];
         self.dispatch(device, encoder, "dcirnet/textures-in", pipeline, entries);
     }
@@ -164,8 +207,8 @@ impl TextureIo {
         output: &wgpu::TextureView,
     ) {
         let entries = [
-            (1, buffer(depth.0, depth.1, depth.2)),
-            (5, wgpu::BindingResource::TextureView(output)),
+            (slot::DEPTH, buffer(depth.0, depth.1, depth.2)),
+            (slot::OUT_TEX, wgpu::BindingResource::TextureView(output)),
         ];
         self.dispatch(
             device,

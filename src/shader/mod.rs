@@ -1,9 +1,11 @@
 //! The shader system: WGSL sources in `shaders/`, shared snippets in `shaders/shared/`, variants
-//! selected by defines, and naga validation.
+//! selected by defines, naga validation, and the kernel interfaces ops declare.
 
+mod interface;
 mod preprocess;
 mod sources;
 
+pub use interface::{KernelInterface, KernelVariant, Slot};
 pub use preprocess::preprocess;
 pub use sources::{shader_names, shader_source, snippet_source};
 
@@ -93,6 +95,11 @@ impl KernelKey {
         .validate(&module)
         .map_err(|e| e.emit_to_string(&text))?;
         Ok(module)
+    }
+
+    /// The interface the variant's WGSL declares (uniform block size, bindings), read by naga.
+    pub fn reflect(&self) -> Result<KernelInterface, String> {
+        interface::reflect(&self.validate()?)
     }
 }
 

@@ -1,39 +1,9 @@
 //! The WGSL sources, compiled into the library so that nothing is read from disk at run time.
+//! The table is the `shaders/` folder itself (listed by `build.rs`): a file cannot be left out.
 
-macro_rules! table {
-    ($($name:literal),* $(,)?) => {
-        &[$(($name, include_str!(concat!("../../shaders/", $name, ".wgsl")))),*]
-    };
-}
-
-/// Kernels: one file per kernel family and profile.
-#[rustfmt::skip]
-const SHADERS: &[(&str, &str)] = table![
-    "affinity",
-    "depthwise",
-    "elementwise",
-    "fusion_gate",
-    "gemm_cpu",
-    "gemm_gpu",
-    "layernorm",
-    "pixel",
-    "prepare_input",
-    "propagate",
-    "resize",
-    "space_to_depth",
-    "texture_io",
-    "window_attention",
-];
-
-/// Snippets shared between kernels (`#import name`).
-#[rustfmt::skip]
-const SNIPPETS: &[(&str, &str)] = table![
-    "shared/epilogue",
-    "shared/gelu",
-    "shared/grid",
-    "shared/im2col",
-    "shared/lanes",
-];
+// `SHADERS` and `SNIPPETS`: every `shaders/*.wgsl` and `shaders/shared/*.wgsl`, by name, as
+// `build.rs` lists them.
+include!(concat!(env!("OUT_DIR"), "/shaders.rs"));
 
 /// Names of every kernel source.
 pub fn shader_names() -> impl Iterator<Item = &'static str> {
