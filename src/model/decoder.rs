@@ -12,7 +12,7 @@ use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvSpec, Segment};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Act, Epilogue};
 use crate::ops::resize;
 
 /// The decoder's path in the state dict.
@@ -129,7 +129,7 @@ pub fn decoder(
     let mut lat = Vec::with_capacity(n);
     for (&t, l) in p.iter().zip(&dw.lateral_convs) {
         let w = convs::linear_1x1(g, store, l)?;
-        lat.push(gemm::linear_act(g, t, &w, Act::Relu, None, &l.name)?);
+        lat.push(gemm::linear(g, t, &w, Epilogue::act(Act::Relu), &l.name)?);
     }
 
     // PSP on P3: pooled maps through 1x1 ConvModules, then the 3x3 bottleneck over
@@ -141,7 +141,7 @@ pub fn decoder(
         let name = format!("{PREFIX}.psp_modules.{k}");
         let pooled = resize::adaptive_avg_pool(g, p3, (s, s), &format!("{name}.0"))?;
         let w = convs::linear_1x1(g, store, l)?;
-        inputs.push(gemm::linear_act(g, pooled, &w, Act::Relu, None, &l.name)?.into());
+        inputs.push(gemm::linear(g, pooled, &w, Epilogue::act(Act::Relu), &l.name)?.into());
     }
     let l = &dw.bottleneck;
     let mut segs = vec![Segment {

@@ -16,7 +16,7 @@ use crate::graph::{Graph, Layout, TensorId};
 use crate::ops::conv::ConvParams;
 use crate::ops::depthwise;
 use crate::ops::fusion_gate::{self, Gate, Mode};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Epilogue};
 
 fn gate_of(cfg: &DcirConfig) -> Gate {
     match cfg.fusion_gate {
@@ -233,9 +233,9 @@ fn channel_embed(
             )?
         }
     };
-    let skip = gemm::linear_act(g, x, &skip, Act::None, None, &skip_key)?;
+    let skip = gemm::linear(g, x, &skip, Epilogue::default(), &skip_key)?;
     let e0 = convs::linear_1x1(g, store, &ce.embed0)?;
-    let e = gemm::linear_act(g, x, &e0, Act::None, None, &ce.embed0.name)?;
+    let e = gemm::linear(g, x, &e0, Epilogue::default(), &ce.embed0.name)?;
     let dw = &ce.embed1;
     let dw_bias = dw.bias.as_ref().map(|b| b.read(store)).transpose()?;
     let dw_weight =
@@ -249,12 +249,11 @@ fn channel_embed(
         let shift: Vec<f64> = (0..c).map(|o| b4[o] * an[o] + bn[o]).collect();
         Ok(convs::params(store, e3)?.affine(&scale, &shift))
     })?;
-    gemm::linear_act(
+    gemm::linear(
         g,
         e,
         &e3w,
-        Act::None,
-        Some(skip),
+        Epilogue::residual(skip),
         &format!("{}.out", fw.name),
     )
 }

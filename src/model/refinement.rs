@@ -15,7 +15,7 @@ use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvParams, ConvSpec, Segment};
 use crate::ops::cspn::{self, Head, Kernels, PropagationInputs};
-use crate::ops::gemm::{self, Act};
+use crate::ops::gemm::{self, Act, Epilogue};
 use crate::ops::{pixel, resize};
 
 /// The refinement's path in the state dict.
@@ -175,7 +175,13 @@ fn neck(
 ) -> Result<TensorId> {
     let reduce = &rw.neck_reduce;
     let reduce_w = convs::linear_1x1(g, store, reduce)?;
-    let r = gemm::linear_act(g, f_dec, &reduce_w, Act::Relu, None, &reduce.module)?;
+    let r = gemm::linear(
+        g,
+        f_dec,
+        &reduce_w,
+        Epilogue::act(Act::Relu),
+        &reduce.module,
+    )?;
     // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
     // faster here than reading up(r) through the resampling A-read next to a packed
     // [rgb, D0, raw] map (notes/kernels-heads.md).
