@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{assert_close, ctx, golden};
+use common::{assert_close, ctx, golden, run_poisoned};
 use dcirnet::graph::{Graph, PreparedGraph};
 use dcirnet::model::backbone::swin_branch;
 use dcirnet::KernelProfile;
@@ -40,12 +40,7 @@ fn check(profile: KernelProfile, h: usize, w: usize) {
     .unwrap();
     let outs: Vec<_> = f_rgb.iter().chain(&f_dep).map(|f| f.tensor).collect();
     outs.iter().for_each(|&t| g.mark_output(t));
-    let c = ctx(profile);
-    let p = PreparedGraph::new(c, &g, "backbone").unwrap();
-    p.poison(c.queue(), f32::NAN);
-    let got = p
-        .run(c, &[(rgb_in, &rgb), (depth_in, &depth)], &outs)
-        .unwrap();
+    let got = run_poisoned(profile, &g, &[(rgb_in, &rgb), (depth_in, &depth)], &outs);
     for (i, out) in got.iter().enumerate() {
         let name = if i < 4 {
             format!("F_rgb_{i}")

@@ -10,7 +10,6 @@ use common::cli::*;
 use dcirnet::io::depth::{write_depth_exr, write_png_u16, DepthMap};
 use dcirnet::testing::craft::{exr_claiming, png_claiming};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 /// The tiny weights with their configuration JSON edited by `edit`, written to `dir/name`.
 fn weights_with_config(
@@ -63,11 +62,13 @@ fn configuration_values_beyond_their_limits_are_refused_naming_value_and_range()
 
 /// `complete` on `rgb` and `depth` with `weights`, output next to the inputs.
 fn complete_with_weights(rgb: &Path, depth: &Path, weights: &Path) -> std::process::Output {
-    let out = rgb.parent().unwrap().join("out.exr");
-    let mut args = complete_args(rgb, depth, &out);
-    args.truncate(args.len() - 2);
-    args.extend(["--weights".as_ref(), weights.as_os_str()]);
-    dcirnet(&args)
+    complete_with(
+        rgb,
+        depth,
+        &rgb.parent().unwrap().join("out.exr"),
+        weights,
+        &[],
+    )
 }
 
 #[test]
@@ -252,7 +253,7 @@ fn write_exr_values(p: &Path, v: f32) {
 
 #[test]
 fn environment_and_argument_errors_say_what_they_are() {
-    let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
+    let o = command()
         .arg("info")
         .env("WGPU_BACKEND", "cuda")
         .output()

@@ -5,15 +5,12 @@
 mod common;
 
 use common::cli::*;
-use std::process::Command;
 
 #[test]
 fn a_first_run_says_that_kernels_compile_once_with_progress() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
-    write_frame(&rgb, &depth, 12, 10, 1);
+    let (dir, rgb, depth) = frame_dir_of(12, 10, 1);
     let out = dir.path().join("out.exr");
-    let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
+    let o = command()
         .args(complete_args(&rgb, &depth, &out))
         .env("DCIRNET_COMPILE_NOTICE_SECS", "0")
         .output()
@@ -49,21 +46,21 @@ fn a_first_run_says_that_kernels_compile_once_with_progress() {
 
 #[test]
 fn a_warm_run_says_nothing_about_compiling() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
-    write_frame(&rgb, &depth, 12, 10, 2);
+    let (dir, rgb, depth) = frame_dir_of(12, 10, 2);
     let out = dir.path().join("out.exr");
     let args = complete_args(&rgb, &depth, &out);
     // Twice: the first run may compile (then the second finds the driver's cache warm).
-    let _ = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(&args)
-        .output()
-        .unwrap();
+    // The notice's own default threshold, not the tests' "off".
+    let warm_run = || {
+        command()
+            .args(&args)
+            .env_remove("DCIRNET_COMPILE_NOTICE_SECS")
+            .output()
+            .unwrap()
+    };
+    let _ = warm_run();
     std::fs::remove_file(&out).unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(&args)
-        .output()
-        .unwrap();
+    let o = warm_run();
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{err}");
     assert!(!err.contains("compiling"), "{err}");

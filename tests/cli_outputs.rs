@@ -23,21 +23,6 @@ fn broken_weights(dir: &Path) -> PathBuf {
     p
 }
 
-/// `complete` on `rgb`, `depth` with `-o out`, `extra` arguments and the given weights.
-fn complete_with(
-    rgb: &Path,
-    depth: &Path,
-    out: &Path,
-    weights: &Path,
-    extra: &[&OsStr],
-) -> std::process::Output {
-    let mut args = complete_args(rgb, depth, out);
-    args.truncate(args.len() - 1);
-    args.push(weights.as_os_str());
-    args.extend_from_slice(extra);
-    run(&args)
-}
-
 #[test]
 fn the_preview_on_the_depth_output_is_refused_before_any_work() {
     let (dir, rgb, depth) = frame_dir();

@@ -9,6 +9,7 @@
 mod common;
 
 use common::cli::*;
+use common::{bundled_weights, sample};
 use dcirnet::cpu::conv::Map;
 use dcirnet::cpu::prepare_input::nearest_index;
 use dcirnet::cpu::resize::bilinear;
@@ -16,16 +17,6 @@ use dcirnet::io::depth::{read_depth, write_png_u16, DepthMap};
 use dcirnet::io::image::{read_rgb, write_rgb_png, RgbImage};
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-
-fn bundled() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors")
-}
-
-fn sample(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("assets/sample")
-        .join(name)
-}
 
 /// The sample frame (320×240) resampled to `w × h` by nearest neighbour (cv2's rule, the one
 /// the network's input stage uses), written as `rgb.png` and a 16-bit `depth.png` in `dir`.
@@ -51,15 +42,6 @@ fn upscaled_sample(dir: &Path, w: u32, h: u32) -> (PathBuf, PathBuf) {
     (rgb_path, depth_path)
 }
 
-/// `complete` of `rgb` and `depth` with `weights` into `out` (plus `extra`); asserts success.
-fn complete_ok(rgb: &Path, depth: &Path, out: &Path, weights: &Path, extra: &[&str]) -> String {
-    let mut args = complete_args_with(rgb, depth, out, weights);
-    args.extend(extra.iter().map(OsStr::new));
-    let o = run(&args);
-    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
-    format!("{}{}", stdout(&o), stderr(&o))
-}
-
 /// The completed depth of a 1280×720 frame made from the 240×320 sample by repeating each
 /// pixel 4×3 is the sample's own completion, bilinearly upsampled: the network sees the same
 /// 240×320 input in both runs. Tolerance: 1e-5 m, the f32 rounding of the GPU's bilinear
@@ -72,7 +54,7 @@ fn a_d435_frame_runs_at_the_models_size_and_matches_the_sample_upsampled() {
         &sample("rgb.png"),
         &sample("depth.png"),
         &small,
-        &bundled(),
+        &bundled_weights(),
         &[],
     );
     assert!(said.contains("320x240 completed at 320x240"), "{said}");
@@ -80,7 +62,7 @@ fn a_d435_frame_runs_at_the_models_size_and_matches_the_sample_upsampled() {
 
     let (rgb, depth) = upscaled_sample(dir.path(), 1280, 720);
     let big = dir.path().join("big.exr");
-    let said = complete_ok(&rgb, &depth, &big, &bundled(), &[]);
+    let said = complete_ok(&rgb, &depth, &big, &bundled_weights(), &[]);
     assert!(said.contains("1280x720 completed at 320x240"), "{said}");
     let big = read_depth(&big).unwrap();
     assert_eq!((big.width, big.height), (1280, 720));
@@ -101,7 +83,7 @@ fn a_2000_by_2000_frame_completes_with_the_bundled_model() {
     let dir = tempfile::tempdir().unwrap();
     let (rgb, depth) = upscaled_sample(dir.path(), 2000, 2000);
     let out = dir.path().join("out.exr");
-    let said = complete_ok(&rgb, &depth, &out, &bundled(), &[]);
+    let said = complete_ok(&rgb, &depth, &out, &bundled_weights(), &[]);
     assert!(said.contains("2000x2000 completed at 320x240"), "{said}");
     let out = read_depth(&out).unwrap();
     assert_eq!((out.width, out.height), (2000, 2000));
@@ -113,9 +95,7 @@ fn a_2000_by_2000_frame_completes_with_the_bundled_model() {
 /// `--size` is refused, naming the tensor, the limit and `--size`.
 #[test]
 fn weights_without_a_training_size_run_a_frame_too_large_for_the_device_smaller() {
-    let dir = tempfile::tempdir().unwrap();
-    let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
-    write_frame(&rgb, &depth, 1280, 720, 1);
+    let (dir, rgb, depth) = frame_dir_of(1280, 720, 1);
     let out = dir.path().join("out.exr");
     let mut args = complete_args(&rgb, &depth, &out);
     args.extend(["--size", "720", "1280"].map(OsStr::new));
@@ -244,7 +224,7 @@ fn size_overrides_the_models_size() {
         &sample("rgb.png"),
         &sample("depth.png"),
         &out,
-        &bundled(),
+        &bundled_weights(),
         &["--size", "120", "160"],
     );
     assert!(said.contains("320x240 completed at 160x120"), "{said}");

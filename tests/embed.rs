@@ -11,9 +11,7 @@ fn embedded_textures_path_equals_the_cli_path_bit_for_bit() {
     let (h, w) = (126usize, 224usize);
     let net = DcirNet::from_store(golden::weights()).unwrap();
     let gold = golden::at(h, w);
-    let (rgb, _) = golden::hwc(&gold, "rgb");
-    let (depth, _) = golden::hwc(&gold, "depth_raw");
-    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+    let (rgb8, depth) = golden::frame(&gold);
     let c = ctx(KernelProfile::Cpu);
     let (device, queue) = (c.device(), c.queue());
     // The host owns the device; the completer is made from it.
@@ -121,9 +119,7 @@ fn warm_up_reports_every_kernel_once_and_changes_no_result() {
     let (h, w) = (126usize, 224usize);
     let net = DcirNet::from_store(golden::weights()).unwrap();
     let gold = golden::at(h, w);
-    let (rgb, _) = golden::hwc(&gold, "rgb");
-    let (depth, _) = golden::hwc(&gold, "depth_raw");
-    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+    let (rgb8, depth) = golden::frame(&gold);
     let c = ctx(KernelProfile::Cpu);
     let options = CompleterOptions::new(h, w);
     let cold = DepthCompleter::new(c, &net, &options).unwrap();

@@ -29,14 +29,8 @@ fn differing_bits(a: &[f32], b: &[f32]) -> usize {
 fn golden_files(dir: &std::path::Path) -> (PathBuf, PathBuf, RgbImage, DepthMap) {
     let (h, w) = (126u32, 224u32);
     let gold = golden::at(h as usize, w as usize);
-    let (rgb, _) = golden::hwc(&gold, "rgb");
-    let (depth, _) = golden::hwc(&gold, "depth_raw");
-    let rgb = RgbImage::new(
-        w,
-        h,
-        rgb.iter().map(|v| (v * 255.0).round() as u8).collect(),
-    )
-    .unwrap();
+    let (rgb, depth) = golden::frame(&gold);
+    let rgb = RgbImage::new(w, h, rgb).unwrap();
     let raw = DepthMap::new(w, h, depth).unwrap();
     let (rgb_path, depth_path) = (dir.join("rgb.png"), dir.join("depth.exr"));
     write_rgb_png(&rgb_path, &rgb, &[]).unwrap();

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{assert_close, ctx, rng, size, values};
+use common::{assert_close, ctx, rng, run_poisoned, size, values};
 use dcirnet::cpu::conv::{Conv, Map};
 use dcirnet::graph::{Graph, PreparedGraph, TensorId};
 use dcirnet::ops::conv::{self, BatchNorm, ConvInput, ConvParams, ConvSpec, Segment};
@@ -17,19 +17,6 @@ use rand::rngs::SmallRng;
 use rand::Rng;
 
 const TOL: f64 = 1e-5;
-
-/// Prepares `g`, poisons it, runs it and reads back `outs`.
-fn run(
-    profile: KernelProfile,
-    g: &Graph,
-    inputs: &[(TensorId, &[f32])],
-    outs: &[TensorId],
-) -> Vec<Vec<f32>> {
-    let c = ctx(profile);
-    let prepared = PreparedGraph::new(c, g, "test").expect("prepare");
-    prepared.poison(c.queue(), f32::NAN);
-    prepared.run(c, inputs, outs).expect("run")
-}
 
 fn random_map(r: &mut SmallRng, h: usize, w: usize, c: usize) -> Map {
     Map::new(h, w, c, values(r, h * w * c, 1.0))
@@ -103,7 +90,7 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) {
     if case.residual {
         inputs.push((tr, &res));
     }
-    let got = run(profile, &g, &inputs, &[out]).remove(0);
+    let got = run_poisoned(profile, &g, &inputs, &[out]).remove(0);
     let want = cpu::conv::conv2d(
         &x,
         &Conv {
@@ -255,7 +242,7 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
         )
         .unwrap();
         g.mark_output(out);
-        let got = run(
+        let got = run_poisoned(
             profile,
             &g,
             &[
@@ -348,7 +335,7 @@ fn resize_pool_and_concat_match_reference() {
     for &o in &outs {
         g.mark_output(o);
     }
-    let got = run(
+    let got = run_poisoned(
         profile,
         &g,
         &[
@@ -414,7 +401,7 @@ fn depthwise_matches_reference() {
         let dw = depthwise::depthwise_weight(&mut g, "dw", &wt, Some(&b)).unwrap();
         let out = depthwise::depthwise3x3(&mut g, tx, &dw, relu, "dw").unwrap();
         g.mark_output(out);
-        let got = run(profile, &g, &[(tx, &x.data)], &[out]).remove(0);
+        let got = run_poisoned(profile, &g, &[(tx, &x.data)], &[out]).remove(0);
         let act = if relu { Act::Relu } else { Act::None };
         let want = cpu::conv::depthwise3x3(&x, &wt, Some(&b), act);
         assert_close(
@@ -500,7 +487,7 @@ fn fusion_gating_matches_reference_in_both_profiles() {
         let s = fg::single_conv_outputs(&mut g, tr, td, &sw, "single").unwrap();
         let x = fg::fusion_gate(&mut g, s, mix, tr, td, gate, mode, "gate").unwrap();
         g.mark_output(x);
-        let got = run(profile, &g, &[(tr, &rm.data), (td, &dm.data)], &[x]).remove(0);
+        let got = run_poisoned(profile, &g, &[(tr, &rm.data), (td, &dm.data)], &[x]).remove(0);
         let layers = cpu::fusion::GateLayers {
             rgb: [convs[0].clone(), convs[1].clone(), convs[2].clone()],
             depth: [convs[3].clone(), convs[4].clone(), convs[5].clone()],
@@ -547,7 +534,7 @@ fn head_softmax_sigmoid_mask_and_blend_match_reference() {
     for t in [beta, phi, alpha, out] {
         g.mark_output(t);
     }
-    let got = run(
+    let got = run_poisoned(
         profile,
         &g,
         &[
@@ -644,7 +631,7 @@ fn affinity_and_propagation_match_reference() {
         for t in [kern.tensor, mid, last] {
             g.mark_output(t);
         }
-        let got = run(
+        let got = run_poisoned(
             profile,
             &g,
             &[

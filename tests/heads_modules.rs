@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{assert_close, ctx, golden};
+use common::{assert_close, ctx, golden, run_poisoned};
 use dcirnet::graph::{Graph, Layout, PreparedGraph, TensorId};
 use dcirnet::model::WeightStore;
 use dcirnet::KernelProfile;
@@ -16,19 +16,6 @@ fn map(store: &WeightStore, name: &str) -> (Vec<f32>, [usize; 3]) {
     let shape = store.shape(name).expect("golden tensor").to_vec();
     let (data, c) = golden::hwc(store, name);
     (data, [shape[2], shape[3], c])
-}
-
-fn run(
-    profile: KernelProfile,
-    g: &Graph,
-    inputs: &[(TensorId, Vec<f32>)],
-    outs: &[TensorId],
-) -> Vec<Vec<f32>> {
-    let c = ctx(profile);
-    let p = PreparedGraph::new(c, g, "module").expect("prepare");
-    p.poison(c.queue(), f32::NAN);
-    let ins: Vec<(TensorId, &[f32])> = inputs.iter().map(|(t, d)| (*t, &d[..])).collect();
-    p.run(c, &ins, outs).expect("run")
 }
 
 fn check(got: &[f32], gold: &WeightStore, name: &str, case: &str) {
@@ -59,7 +46,7 @@ fn fusion_case(profile: KernelProfile, h: usize, w: usize) {
         inputs.push((tr, r));
         inputs.push((td, d));
     }
-    let got = run(profile, &g, &inputs, &outs);
+    let got = run_poisoned(profile, &g, &inputs, &outs);
     for (i, out) in got.iter().enumerate() {
         check(out, &gold, &format!("P_{i}"), &format!("{profile} {h}x{w}"));
     }
@@ -97,7 +84,7 @@ fn decoder_case(profile: KernelProfile, h: usize, w: usize, cat: dcirnet::model:
     let dec = dcirnet::model::decoder::decoder(&mut g, &weights, &cfg, &ps, (h, w), cat).unwrap();
     g.mark_output(dec.f_dec);
     g.mark_output(dec.d0);
-    let got = run(profile, &g, &inputs, &[dec.f_dec, dec.d0]);
+    let got = run_poisoned(profile, &g, &inputs, &[dec.f_dec, dec.d0]);
     let case = format!("{profile} {h}x{w} {cat:?}");
     check(&got[0], &gold, "F_dec", &case);
     check(&got[1], &gold, "D0", &case);
@@ -148,7 +135,7 @@ fn refinement_case(profile: KernelProfile, h: usize, w: usize) {
         outs.push(r.g);
     }
     outs.iter().for_each(|&t| g.mark_output(t));
-    let got = run(profile, &g, &inputs, &outs);
+    let got = run_poisoned(profile, &g, &inputs, &outs);
     for (out, name) in got.iter().zip(&names) {
         check(out, &gold, name, &format!("{profile} {h}x{w}"));
     }

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{assert_close, ctx, rng, size, values};
+use common::{assert_close, ctx, rng, run_poisoned, size, values};
 use dcirnet::graph::{Graph, PreparedGraph};
 use dcirnet::ops::{elementwise, gemm, layernorm};
 use dcirnet::{cpu, KernelProfile};
@@ -19,10 +19,7 @@ fn run(
     inputs: &[(dcirnet::graph::TensorId, &[f32])],
     out: dcirnet::graph::TensorId,
 ) -> Vec<f32> {
-    let c = ctx(profile);
-    let prepared = PreparedGraph::new(c, g, "test").expect("prepare");
-    prepared.poison(c.queue(), f32::NAN);
-    prepared.run(c, inputs, &[out]).expect("run").remove(0)
+    run_poisoned(profile, g, inputs, &[out]).remove(0)
 }
 
 struct GemmCase {
@@ -297,7 +294,7 @@ fn space_to_depth_matches_reference() {
 
 #[test]
 fn prepare_input_matches_reference() {
-    use dcirnet::model::input::DepthRange;
+    use dcirnet::io::input::DepthRange;
     let mut r = rng(700);
     for (src, dst, range) in [
         ((720, 1280), (240, 320), DepthRange::TRANSCG),
@@ -324,12 +321,12 @@ fn prepare_input_matches_reference() {
             .unwrap();
         g.mark_output(p.rgb);
         g.mark_output(p.depth);
-        let c = ctx(KernelProfile::Cpu);
-        let prepared = PreparedGraph::new(c, &g, "input").unwrap();
-        prepared.poison(c.queue(), f32::NAN);
-        let got = prepared
-            .run(c, &[(trgb, &rgb255), (tdep, &depth)], &[p.rgb, p.depth])
-            .unwrap();
+        let got = run_poisoned(
+            KernelProfile::Cpu,
+            &g,
+            &[(trgb, &rgb255[..]), (tdep, &depth[..])],
+            &[p.rgb, p.depth],
+        );
         let (want_rgb, want_dep) =
             cpu::prepare_input::prepare_input(&rgb255, &depth, src, dst, range);
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();

@@ -17,9 +17,7 @@ const TOL: f64 = 1e-4;
 fn check(profile: KernelProfile, h: usize, w: usize) {
     let net = DcirNet::from_store(golden::weights()).unwrap();
     let gold = golden::at(h, w);
-    let (rgb, _) = golden::hwc(&gold, "rgb");
-    let (depth, _) = golden::hwc(&gold, "depth_raw");
-    let rgb8: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+    let (rgb8, depth) = golden::frame(&gold);
     let mut options = CompleterOptions::new(h, w);
     options.debug_outputs = true;
     options.profile = Some(profile);

@@ -1,10 +1,18 @@
-//! Every shader variant that the ops can request parses and validates with naga. Needs no GPU.
+//! Every shader variant that the ops and the completer's texture ends can request parses and
+//! validates with naga. Needs no GPU.
 
 use dcirnet::shader::{shader_names, KernelKey};
 
+/// The ops' variants and those of the texture ends, which run outside the graph.
+fn all_variants() -> Vec<KernelKey> {
+    let mut v = dcirnet::ops::all_variants();
+    v.extend(dcirnet::completer::texture_io::variants());
+    v
+}
+
 #[test]
 fn every_variant_validates_with_naga() {
-    let variants = dcirnet::ops::all_variants();
+    let variants = all_variants();
     assert!(
         variants.len() > 10,
         "expected the op families to list their variants"
@@ -26,7 +34,7 @@ fn every_variant_validates_with_naga() {
 
 #[test]
 fn every_shader_file_is_used_by_some_variant() {
-    let variants = dcirnet::ops::all_variants();
+    let variants = all_variants();
     for name in shader_names() {
         assert!(
             variants.iter().any(|k| k.shader == name),

@@ -4,7 +4,7 @@
 
 mod common;
 
-use dcirnet::ops::texture_io::TextureIo;
+use dcirnet::completer::texture_io::TextureIo;
 use dcirnet::KernelProfile;
 
 fn texture(

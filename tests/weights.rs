@@ -83,8 +83,7 @@ fn a_file_without_dcirnet_metadata_is_refused() {
 
 #[test]
 fn the_training_size_is_read_from_the_metadata() {
-    let bundled = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors");
-    let net = dcirnet::DcirNet::open(&bundled).unwrap();
+    let net = dcirnet::DcirNet::open(&common::bundled_weights()).unwrap();
     assert_eq!(net.default_net_size(), Some((240, 320)));
     // The test weights do not say: the completer's default is then the frame's size.
     let store = common::golden::weights();

@@ -30,9 +30,9 @@ struct Cli {
     /// Raw depth: 16-bit PNG (1000 units per metre), EXR (float metres) or .npy.
     #[arg(long, value_name = "DEPTH")]
     depth: PathBuf,
-    /// Model weights (dcirnet safetensors); default: $DCIRNET_WEIGHTS or the bundled model.
+    /// Model weights (dcirnet safetensors): a renderer ships its own model.
     #[arg(long, value_name = "W")]
-    weights: Option<PathBuf>,
+    weights: PathBuf,
     /// Intrinsics from a TransCG camIntrinsics .npy (1280x720) or a JSON file.
     #[arg(long, value_name = "FILE", conflicts_with = "camera")]
     intrinsics: Option<PathBuf>,
@@ -54,17 +54,10 @@ fn main() -> ExitCode {
         (_, Some(p)) => Camera::File(p),
         _ => Camera::DredsSim,
     };
-    let weights = match dcirnet::model::default_weights::weights_path(cli.weights.as_deref()) {
-        Ok(w) => w,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(2);
-        }
-    };
     let args = Args {
         rgb: cli.rgb,
         depth: cli.depth,
-        weights,
+        weights: cli.weights,
         camera,
         output: cli.output,
         size: cli.size.map(|s| (s[0], s[1])),

@@ -3,8 +3,8 @@
 //! driver's shader compilation), per-stage GPU times from timestamp queries where the adapter
 //! has them (median over the runs), and the warm frame time (median, min, max over the runs).
 
-use dcirnet::graph::timing::time_nodes;
-use dcirnet::model::default_weights::weights_path;
+use crate::cli::default_weights::weights_path;
+use dcirnet::graph::timing::{median, time_nodes, Spread};
 use dcirnet::wgpu;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, FrameInput, GpuContext, Result};
 use std::path::Path;
@@ -18,18 +18,6 @@ pub struct BenchArgs<'a> {
     pub size: (usize, usize),
     /// Warm runs.
     pub runs: usize,
-}
-
-/// The median of `v` (the mean of the two middle values for an even count).
-pub fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    match n {
-        0 => f64::NAN,
-        _ if n % 2 == 1 => s[n / 2],
-        _ => 0.5 * (s[n / 2 - 1] + s[n / 2]),
-    }
 }
 
 /// The row a node's stage is reported in: the backbones' stages apart
@@ -189,9 +177,13 @@ pub fn bench(args: &BenchArgs) -> Result<String> {
         frame.push(t.elapsed().as_secs_f64());
     }
     let range = |v: &[f64]| {
-        let min = v.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        format!("median {}, min {}, max {}", ms(median(v)), ms(min), ms(max))
+        let s = Spread::of(v);
+        format!(
+            "median {}, min {}, max {}",
+            ms(s.median),
+            ms(s.min),
+            ms(s.max)
+        )
     };
     out += &format!("warm frame (wall time over {} runs):\n", args.runs);
     out += &format!(
@@ -210,10 +202,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn medians_and_groups() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
-        assert!(median(&[]).is_nan());
+    fn stage_groups() {
         assert_eq!(
             stage_group("backbone_rgb_branch.stage2"),
             "backbone rgb stage2"

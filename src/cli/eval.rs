@@ -11,8 +11,8 @@ use dcirnet::eval::datasets::{
 };
 use dcirnet::eval::{evaluate_with, Protocol};
 use dcirnet::io::DepthMap;
-use dcirnet::model::default_weights::weights_path;
-use dcirnet::model::input::DepthRange;
+use crate::cli::default_weights::weights_path;
+use dcirnet::io::input::DepthRange;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 

@@ -3,7 +3,7 @@
 //! another size prepares a new one (the old one is dropped first). When a completer runs the
 //! network smaller than its default size (a device limit), that is said once on stderr.
 
-use dcirnet::model::input::DepthRange;
+use dcirnet::io::input::DepthRange;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext, Result};
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! Reference input stage: nearest resampling, RGB scaling, depth sanitisation.
 
-use crate::model::input::{sanitize_depth, DepthRange};
+use crate::io::input::{sanitize_depth, DepthRange};
 
 /// The source index of `dst` when resampling `n_in` samples to `n_out` (cv2 INTER_NEAREST).
 pub fn nearest_index(dst: usize, n_in: usize, n_out: usize) -> usize {

@@ -43,7 +43,7 @@ use crate::io::image::{read_gray_png, read_rgb, RgbImage};
 use crate::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use crate::io::limits::read_text;
 use crate::io::resize::resize_nearest;
-use crate::model::input::{sanitize_depth, DepthRange};
+use crate::io::input::{sanitize_depth, DepthRange};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 

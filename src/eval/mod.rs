@@ -1,6 +1,6 @@
 //! Evaluation: the metrics of the DREDS and TransCG protocols (official and strict variants),
 //! the readers of the two dataset layouts ([`datasets`]), a classical hole-filling baseline
-//! ([`baseline`]) and small synthetic trees in both layouts ([`fixtures`]).
+//! ([`baseline`]) and small synthetic trees in both layouts (`fixtures`, feature `testing`).
 //!
 //! [`evaluate`] takes `(prediction, sample)` pairs, a prediction being the network's output at
 //! the sample's size, and returns both variants' tables; its [`Report`] prints as the paper's
@@ -29,6 +29,7 @@
 
 pub mod baseline;
 pub mod datasets;
+#[cfg(any(test, feature = "testing"))]
 pub mod fixtures;
 pub mod metrics;
 

@@ -9,7 +9,7 @@
 //!
 //! The format is recognised by the file's first bytes, not its name. Values are returned as
 //! stored: holes stay 0, NaN stays NaN. The per-dataset clean-up (everything invalid → 0,
-//! TransCG's [0.3, 1.5] m window) is [`crate::model::input::sanitize_depth`], applied by the
+//! TransCG's [0.3, 1.5] m window) is [`crate::io::input::sanitize_depth`], applied by the
 //! dataset readers and before inference.
 //!
 //! Refused, each with a one-line [`Error::File`] naming the file: 8-bit PNGs (a depth map

@@ -15,6 +15,7 @@ pub mod depth_out;
 pub mod exr;
 pub mod frame;
 pub mod image;
+pub mod input;
 pub mod intrinsics;
 pub mod layout;
 pub mod limits;

@@ -14,7 +14,6 @@ pub mod pixel;
 pub mod prepare_input;
 pub mod resize;
 pub mod space_to_depth;
-pub mod texture_io;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelKey;
@@ -31,7 +30,6 @@ pub fn all_variants() -> Vec<KernelKey> {
     v.extend(attention::variants());
     v.extend(space_to_depth::variants());
     v.extend(prepare_input::variants());
-    v.extend(texture_io::variants());
     v.extend(resize::variants());
     v.extend(depthwise::variants());
     v.extend(fusion_gate::variants());

@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
-use crate::model::input::DepthRange;
+use crate::io::input::DepthRange;
 use crate::shader::{Defines, KernelKey};
 
 fn kernel() -> KernelKey {

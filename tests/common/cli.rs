@@ -15,11 +15,14 @@ pub type Tensors = std::collections::BTreeMap<String, (Vec<usize>, Vec<f32>)>;
 /// cache is warm depends on the test order and the machine, and the tests count stderr lines
 /// (`tests/cli_notice.rs` tests the notice itself).
 pub fn dcirnet(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dcirnet"))
-        .args(args)
-        .env("DCIRNET_COMPILE_NOTICE_SECS", "off")
-        .output()
-        .expect("run dcirnet")
+    command().args(args).output().expect("run dcirnet")
+}
+
+/// The binary as [`dcirnet`] runs it, for tests that set its directory or environment.
+pub fn command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dcirnet"));
+    c.env("DCIRNET_COMPILE_NOTICE_SECS", "off");
+    c
 }
 
 pub fn compare(a: &Path, b: &Path, extra: &[&str]) -> Output {
@@ -132,6 +135,13 @@ pub fn complete_args_with<'a>(
     out: &'a Path,
     weights: &'a Path,
 ) -> Vec<&'a OsStr> {
+    let mut args = frame_args(rgb, depth, out);
+    args.extend(["--weights".as_ref(), weights.as_os_str()]);
+    args
+}
+
+/// `complete --rgb RGB --depth DEPTH -o OUT`, the weights left to the default rule.
+pub fn frame_args<'a>(rgb: &'a Path, depth: &'a Path, out: &'a Path) -> Vec<&'a OsStr> {
     vec![
         "complete".as_ref(),
         "--rgb".as_ref(),
@@ -140,16 +150,41 @@ pub fn complete_args_with<'a>(
         depth.as_os_str(),
         "-o".as_ref(),
         out.as_os_str(),
-        "--weights".as_ref(),
-        weights.as_os_str(),
     ]
+}
+
+/// `complete` of `rgb` and `depth` into `out` with `weights` and `extra` arguments.
+pub fn complete_with(
+    rgb: &Path,
+    depth: &Path,
+    out: &Path,
+    weights: &Path,
+    extra: &[&OsStr],
+) -> Output {
+    let mut args = complete_args_with(rgb, depth, out, weights);
+    args.extend_from_slice(extra);
+    dcirnet(&args)
+}
+
+/// [`complete_with`], asserting success; returns stdout and stderr together.
+pub fn complete_ok(rgb: &Path, depth: &Path, out: &Path, weights: &Path, extra: &[&str]) -> String {
+    let extra: Vec<&OsStr> = extra.iter().map(OsStr::new).collect();
+    let o = complete_with(rgb, depth, out, weights, &extra);
+    assert_eq!(o.status.code(), Some(0), "{}{}", stdout(&o), stderr(&o));
+    format!("{}{}", stdout(&o), stderr(&o))
 }
 
 /// A temporary directory with an 8×6 frame in it: `rgb.png` and `depth.png`.
 pub fn frame_dir() -> (tempfile::TempDir, PathBuf, PathBuf) {
+    frame_dir_of(8, 6, 1)
+}
+
+/// A temporary directory with a `w×h` frame of [`write_frame`]'s `seed` in it: `rgb.png` and
+/// `depth.png`.
+pub fn frame_dir_of(w: u32, h: u32, seed: u32) -> (tempfile::TempDir, PathBuf, PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let (rgb, depth) = (dir.path().join("rgb.png"), dir.path().join("depth.png"));
-    write_frame(&rgb, &depth, 8, 6, 1);
+    write_frame(&rgb, &depth, w, h, seed);
     (dir, rgb, depth)
 }
 

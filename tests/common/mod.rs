@@ -5,10 +5,24 @@
 
 pub mod cli;
 
+use dcirnet::graph::{Graph, PreparedGraph, TensorId};
 use dcirnet::{GpuContext, KernelProfile};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+
+/// The bundled default model, `assets/dcirnet-tiny.safetensors`.
+pub fn bundled_weights() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/dcirnet-tiny.safetensors")
+}
+
+/// A file of the bundled sample frame, `assets/sample/NAME`.
+pub fn sample(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/sample")
+        .join(name)
+}
 
 static BASE: OnceLock<GpuContext> = OnceLock::new();
 static CPU: OnceLock<GpuContext> = OnceLock::new();
@@ -28,6 +42,21 @@ pub fn ctx(profile: KernelProfile) -> &'static GpuContext {
         KernelProfile::Gpu => &GPU,
     };
     cell.get_or_init(|| base.with_profile(profile))
+}
+
+/// Prepares `g` on the test context of `profile`, fills all its memory with NaN (so that an
+/// element a kernel forgets to write fails), runs it on `inputs` and reads back `outs`.
+pub fn run_poisoned<D: AsRef<[f32]>>(
+    profile: KernelProfile,
+    g: &Graph,
+    inputs: &[(TensorId, D)],
+    outs: &[TensorId],
+) -> Vec<Vec<f32>> {
+    let c = ctx(profile);
+    let prepared = PreparedGraph::new(c, g, "test").expect("prepare");
+    prepared.poison(c.queue(), f32::NAN);
+    let inputs: Vec<(TensorId, &[f32])> = inputs.iter().map(|(t, d)| (*t, d.as_ref())).collect();
+    prepared.run(c, &inputs, outs).expect("run")
 }
 
 /// A seeded generator; `DCIRNET_TEST_SEED` overrides the seed to explore other shapes.
@@ -79,6 +108,16 @@ pub mod golden {
     /// Inputs and reference outputs at one size.
     pub fn at(h: usize, w: usize) -> WeightStore {
         WeightStore::open(&dir().join(format!("tiny_{h}x{w}.safetensors"))).expect("golden file")
+    }
+
+    /// The golden frame at one size as the completer takes it: RGB bytes and raw depth.
+    pub fn frame(store: &WeightStore) -> (Vec<u8>, Vec<f32>) {
+        let (rgb, _) = hwc(store, "rgb");
+        let (depth, _) = hwc(store, "depth_raw");
+        (
+            rgb.iter().map(|v| (v * 255.0).round() as u8).collect(),
+            depth,
+        )
     }
 
     /// A `[1, C, h, w]` tensor of the golden, as channels-last `[h·w, C]`.

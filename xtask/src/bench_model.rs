@@ -41,11 +41,6 @@ fn frame(h: usize, w: usize, seed: u64) -> (Vec<u8>, Vec<f32>) {
     (rgb, depth)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// One engine measurement of a configuration at one size.
 struct EngineRow {
     build_s: f64,
@@ -79,14 +74,15 @@ fn bench_engine(
         completer.complete(&rgb, &depth).map_err(e)?;
         warm.push(t.elapsed().as_secs_f64());
     }
+    let warm = timing::Spread::of(&warm);
     let graph = completer.graph();
     let times = timing::time_nodes(ctx, graph).map_err(e)?;
     let stages = crate::stage_totals(graph, &times);
     Ok(EngineRow {
         build_s,
         first_s,
-        warm_min_s: warm.iter().copied().fold(f64::INFINITY, f64::min),
-        warm_median_s: median(warm),
+        warm_min_s: warm.min,
+        warm_median_s: warm.median,
         flops: graph.nodes().iter().map(|n| n.flops).sum(),
         pipelines: graph.pipeline_count(),
         stages: stages.into_iter().map(|(k, (t, f))| (k, t, f)).collect(),

@@ -10,7 +10,7 @@ use crate::cli::serve::health::Health;
 use dcirnet::graph::WarmUpEvent;
 use dcirnet::io::depth::DepthMap;
 use dcirnet::io::image::RgbImage;
-use dcirnet::model::input::DepthRange;
+use dcirnet::io::input::DepthRange;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, Error, GpuContext};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError};

@@ -160,7 +160,7 @@ fn millimetres(d: &[f32]) -> Vec<u16> {
 
 /// The ground truth as written: 0 outside TransCG's window.
 fn gt_millimetres(f: &Frame) -> Vec<u16> {
-    let range = dcirnet::model::input::DepthRange::TRANSCG;
+    let range = dcirnet::io::input::DepthRange::TRANSCG;
     let clipped: Vec<f32> =
         f.gt.iter()
             .map(|&z| if range.contains(z) { z } else { 0.0 })

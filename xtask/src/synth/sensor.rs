@@ -14,7 +14,7 @@
 use super::frame::{gauss, Frame, NO_OBJECT};
 use super::scene::{CODE_SPECULAR, CODE_TRANSPARENT};
 use super::texture::{fbm, hash01};
-use dcirnet::model::input::DepthRange;
+use dcirnet::io::input::DepthRange;
 use rand::Rng;
 
 /// Per-object blob thresholds on a noise value in `[0, 1)`.

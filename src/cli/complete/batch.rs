@@ -16,16 +16,16 @@
 //!
 //! With `--shard K/N` only shard K's pairs are completed ([`crate::cli::shard`]).
 
-use crate::cli::complete::{
-    complete_frame, depth_format, frame_inputs, frame_outputs, shared_inputs, CompleteArgs,
-    FrameFiles, Outcome,
+use super::frame::{
+    complete_frame, depth_format, frame_inputs, frame_outputs, shared_inputs, FrameFiles,
 };
+use super::{CompleteArgs, Outcome};
+use crate::cli::default_weights::weights_path;
 use crate::cli::outputs::{prepare_outputs, Mode};
 use crate::cli::pairing::{pair_inputs, Pair};
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
 use dcirnet::io::depth_out::DepthOutKind;
-use dcirnet::model::default_weights::weights_path;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 

@@ -1,9 +1,9 @@
-//! The default weights rule shared by the command line (`complete`, `eval`, `bench`) and the
-//! examples: `--weights FILE`, else
+//! The default weights rule of the commands (`complete`, `eval`, `bench`, `serve`):
+//! `--weights FILE`, else
 //! `$DCIRNET_WEIGHTS`, else the bundled `assets/dcirnet-tiny.safetensors` looked up in the
 //! current directory, next to the crate's sources, then next to the executable.
 
-use crate::error::{Error, Result};
+use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 
 /// The bundled default model, relative to each place [`default_weight_dirs`] lists.

@@ -5,13 +5,15 @@
 use crate::context::{GpuContext, KernelProfile};
 use crate::error::{Error, Result};
 use crate::graph::{check_limits, Graph, Layout, PreparedGraph, TensorId, WarmUpEvent, WarmUpStep};
-use crate::model::input::DepthRange;
+use crate::io::input::DepthRange;
 use crate::model::DcirNet;
 use crate::net_size::{self, NetSizeSource, SizeReduction};
 use crate::ops::prepare_input::prepare_input;
 use crate::ops::resize::resize;
-use crate::ops::texture_io::{self, TextureIo};
 use crate::warning::Warning;
+use texture_io::TextureIo;
+
+pub mod texture_io;
 
 /// How to prepare a [`DepthCompleter`].
 ///

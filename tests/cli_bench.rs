@@ -1,0 +1,79 @@
+//! `dcirnet bench` with the tiny test weights: its report's rows, and one-line errors for bad
+//! arguments and sizes beyond the device's limits.
+
+mod common;
+
+use common::cli::*;
+
+#[test]
+fn bench_prints_its_rows() {
+    let w = tiny_weights();
+    let o = run(&[
+        "bench".as_ref(),
+        "--weights".as_ref(),
+        w.as_os_str(),
+        "--size".as_ref(),
+        "32".as_ref(),
+        "32".as_ref(),
+        "--runs".as_ref(),
+        "1".as_ref(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = stdout(&o);
+    for row in [
+        "dcirnet bench: 32x32 frame and network (WxH), 1 warm runs",
+        "cold start:",
+        "  prepare ",
+        "  first frame ",
+        "warm frame (wall time over 1 runs):",
+        "  end-to-end (upload, run, read back)    median ",
+    ] {
+        assert!(out.contains(row), "{row:?} missing in\n{out}");
+    }
+    let ctx = dcirnet::GpuContext::new().unwrap();
+    let ts = dcirnet::wgpu::Features::TIMESTAMP_QUERY
+        | dcirnet::wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
+    if ctx.device().features().contains(ts) {
+        for stage in [
+            "per-stage GPU time (timestamp queries",
+            "  input ",
+            "  backbone rgb patch_embed ",
+            "  backbone rgb stage3 ",
+            "  backbone xyz stage0 ",
+            "  fusion_0 ",
+            "  fusion_3 ",
+            "  decoder ",
+            "  refine ",
+            "  output ",
+            "  sum of stages ",
+        ] {
+            assert!(out.contains(stage), "{stage:?} missing in\n{out}");
+        }
+    } else {
+        assert!(out.contains("per-stage GPU time: unavailable"), "{out}");
+    }
+    assert_one_line_error(
+        &run(&[
+            "bench".as_ref(),
+            "--weights".as_ref(),
+            w.as_os_str(),
+            "--runs".as_ref(),
+            "0".as_ref(),
+        ]),
+        &["invalid argument --runs: must be at least 1"],
+    );
+}
+
+#[test]
+fn sizes_beyond_the_device_limits_are_refused() {
+    let w = tiny_weights();
+    let o = run(&[
+        "bench".as_ref(),
+        "--weights".as_ref(),
+        w.as_os_str(),
+        "--size".as_ref(),
+        "100000".as_ref(),
+        "100000".as_ref(),
+    ]);
+    assert_one_line_error(&o, &["over the device's", "smaller size (--size H W"]);
+}
