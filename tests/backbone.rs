@@ -4,8 +4,8 @@
 
 mod common;
 
-use common::{assert_close, ctx, golden, run_poisoned};
-use dcirnet::graph::{Graph, PreparedGraph};
+use common::{assert_close, golden, run_poisoned};
+use dcirnet::graph::Graph;
 use dcirnet::model::backbone::swin_branch;
 use dcirnet::KernelProfile;
 

@@ -5,7 +5,6 @@ mod common;
 
 use common::cli::*;
 use dcirnet::io::depth::{write_depth_exr, write_png_u16, DepthMap};
-use dcirnet::io::image::write_gray_png;
 use std::path::{Path, PathBuf};
 
 fn two_maps(dir: &Path, delta: f32) -> (PathBuf, PathBuf) {

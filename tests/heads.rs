@@ -7,9 +7,9 @@
 
 mod common;
 
-use common::{assert_close, ctx, rng, run_poisoned, size, values};
+use common::{assert_close, rng, run_poisoned, size, values};
 use dcirnet::cpu::conv::{Conv, Map};
-use dcirnet::graph::{Graph, PreparedGraph, TensorId};
+use dcirnet::graph::{Graph, TensorId};
 use dcirnet::ops::conv::{self, BatchNorm, ConvInput, ConvParams, ConvSpec, Segment};
 use dcirnet::ops::gemm::Act;
 use dcirnet::{cpu, KernelProfile};

@@ -4,8 +4,8 @@
 
 mod common;
 
-use common::{assert_close, ctx, golden, run_poisoned};
-use dcirnet::graph::{Graph, Layout, PreparedGraph, TensorId};
+use common::{assert_close, golden, run_poisoned};
+use dcirnet::graph::{Graph, Layout};
 use dcirnet::model::WeightStore;
 use dcirnet::KernelProfile;
 

@@ -6,8 +6,8 @@
 
 mod common;
 
-use common::{assert_close, ctx, rng, run_poisoned, size, values};
-use dcirnet::graph::{Graph, PreparedGraph};
+use common::{assert_close, rng, run_poisoned, size, values};
+use dcirnet::graph::Graph;
 use dcirnet::ops::{elementwise, gemm, layernorm};
 use dcirnet::{cpu, KernelProfile};
 
