@@ -2,8 +2,8 @@
 
 use clap::{Parser, Subcommand};
 use dcirnet::io::compare::{compare_files, write_heatmap};
-use dcirnet::io::DepthReadOptions;
 use dcirnet::io::input::DepthRange;
+use dcirnet::io::DepthReadOptions;
 use dcirnet::{context, GpuContext};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;

@@ -3,6 +3,7 @@
 //! 224×224), predicted by the chosen method at that size, scored per image, averaged, and
 //! printed as the paper's tables in the official and strict variants.
 
+use crate::cli::default_weights::weights_path;
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
 use dcirnet::eval::baseline::{fill_depth, FillOptions};
@@ -10,9 +11,8 @@ use dcirnet::eval::datasets::{
     DredsDataset, DredsOptions, Sample, Split, TransCgDataset, TransCgOptions,
 };
 use dcirnet::eval::{evaluate_with, Protocol};
-use dcirnet::io::DepthMap;
-use crate::cli::default_weights::weights_path;
 use dcirnet::io::input::DepthRange;
+use dcirnet::io::DepthMap;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 

@@ -40,10 +40,10 @@ use crate::eval::metrics::Protocol;
 use crate::io::depth::{pick_depth_channel, read_depth_png_units, DepthMap};
 use crate::io::exr::read_exr;
 use crate::io::image::{read_gray_png, read_rgb, RgbImage};
+use crate::io::input::{sanitize_depth, DepthRange};
 use crate::io::intrinsics::{Intrinsics, TRANSCG_RESOLUTION};
 use crate::io::limits::read_text;
 use crate::io::resize::resize_nearest;
-use crate::io::input::{sanitize_depth, DepthRange};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 

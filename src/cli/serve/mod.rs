@@ -20,10 +20,10 @@ pub mod request;
 pub mod routes;
 pub mod worker;
 
+use crate::cli::default_weights::weights_path;
 use crate::cli::serve::health::Health;
 use crate::cli::serve::routes::{AppState, Limits};
 use crate::cli::serve::worker::{WorkerSetup, MAX_PREPARED};
-use crate::cli::default_weights::weights_path;
 use dcirnet::io::input::DepthRange;
 use dcirnet::{DcirNet, Error, Result};
 use std::io::Write;
