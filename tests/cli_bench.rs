@@ -4,20 +4,20 @@
 mod common;
 
 use common::cli::*;
+use std::ffi::OsStr;
+use std::process::Output;
+
+/// `bench --weights <tiny> ARGS`.
+fn bench(args: &[&str]) -> Output {
+    let mut all: Vec<&OsStr> = vec!["bench".as_ref(), "--weights".as_ref()];
+    all.push(tiny_weights().as_os_str());
+    all.extend(args.iter().map(OsStr::new));
+    dcirnet(&all)
+}
 
 #[test]
 fn bench_prints_its_rows() {
-    let w = tiny_weights();
-    let o = run(&[
-        "bench".as_ref(),
-        "--weights".as_ref(),
-        w.as_os_str(),
-        "--size".as_ref(),
-        "32".as_ref(),
-        "32".as_ref(),
-        "--runs".as_ref(),
-        "1".as_ref(),
-    ]);
+    let o = bench(&["--size", "32", "32", "--runs", "1"]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let out = stdout(&o);
     for row in [
@@ -53,27 +53,13 @@ fn bench_prints_its_rows() {
         assert!(out.contains("per-stage GPU time: unavailable"), "{out}");
     }
     assert_one_line_error(
-        &run(&[
-            "bench".as_ref(),
-            "--weights".as_ref(),
-            w.as_os_str(),
-            "--runs".as_ref(),
-            "0".as_ref(),
-        ]),
+        &bench(&["--runs", "0"]),
         &["invalid argument --runs: must be at least 1"],
     );
 }
 
 #[test]
 fn sizes_beyond_the_device_limits_are_refused() {
-    let w = tiny_weights();
-    let o = run(&[
-        "bench".as_ref(),
-        "--weights".as_ref(),
-        w.as_os_str(),
-        "--size".as_ref(),
-        "100000".as_ref(),
-        "100000".as_ref(),
-    ]);
+    let o = bench(&["--size", "100000", "100000"]);
     assert_one_line_error(&o, &["over the device's", "smaller size (--size H W"]);
 }
