@@ -10,8 +10,8 @@
 //! - [`context`]: adapter and device, the kernel profile, the pipeline cache;
 //! - [`shader`]: WGSL sources, snippets and variants (validated by naga);
 //! - [`graph`]: tensors, nodes, the memory plan and the recordable [`graph::PreparedGraph`];
-//! - [`ops`]: the kernels, one family per file, each adding graph nodes;
-//! - [`cpu`]: the CPU oracles of the kernels (f64, for the tests);
+//! - [`ops`]: the kernels, one family per file, each adding graph nodes; `cpu`: their CPU
+//!   oracles (f64, for the tests; feature `testing`);
 //! - [`model`]: the network: configuration, weights, backbone, fusion, decoder, refinement;
 //! - [`net_size`]: the size the network runs at for a frame, reduced to fit a device's limits;
 //! - [`completer`]: [`DepthCompleter`], the network prepared for one frame size (embedding and
@@ -19,12 +19,17 @@
 //! - [`io`]: depth maps, images, resizes, previews, point clouds, atomic writes;
 //! - [`eval`]: the DREDS and TransCG metrics and dataset readers;
 //! - [`warning`]: what a result carries when its input was degenerate;
-//! - [`testing`]: the mutation fuzzer of the loaders (for the test suite and `cargo xtask fuzz`).
+//! - `testing`: what the tests and the developer tasks share: the mutation fuzzer of the loaders
+//!   and the golden checks (feature `testing`, as are `cpu` and `eval::fixtures`).
 //!
 //! The command line (`src/main.rs`, `src/cli/`) is the binary's, on top of all of these.
+//!
+//! Features: `cli` (default) builds the `dcirnet` command and its dependencies (clap,
+//! indicatif, tokio, axum); a host embedding the library sets `default-features = false`.
 
 pub mod completer;
 pub mod context;
+#[cfg(any(test, feature = "testing"))]
 pub mod cpu;
 pub mod error;
 pub mod eval;
@@ -34,6 +39,7 @@ pub mod model;
 pub mod net_size;
 pub mod ops;
 pub mod shader;
+#[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod warning;
 

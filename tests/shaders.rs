@@ -1,6 +1,6 @@
-//! Every shader variant that the ops can request parses and validates with naga, declares the
-//! interface its op dispatches it with, and is the only kind of kernel the networks dispatch.
-//! Needs no GPU.
+//! Every shader variant that the ops and the completer's texture ends can request parses and
+//! validates with naga, declares the interface its op dispatches it with, and is the only kind
+//! of kernel the networks dispatch. Needs no GPU.
 
 use dcirnet::completer::inference_graph;
 use dcirnet::graph::DEFAULT_BINDING_LIMIT;
@@ -9,9 +9,16 @@ use dcirnet::shader::{shader_names, KernelKey, KernelVariant};
 use dcirnet::{CompleterOptions, DcirNet, KernelProfile};
 use std::collections::BTreeMap;
 
+/// The ops' variants and those of the texture ends, which run outside the graph.
+fn all_variants() -> Vec<KernelVariant> {
+    let mut v = dcirnet::ops::all_variants();
+    v.extend(dcirnet::completer::texture_io::variants());
+    v
+}
+
 /// Fails listing every variant for which `check` fails.
 fn check_all(what: &str, check: impl Fn(&KernelVariant) -> Result<(), String>) {
-    let variants = dcirnet::ops::all_variants();
+    let variants = all_variants();
     assert!(
         variants.len() > 10,
         "expected the op families to list their variants"
@@ -51,7 +58,7 @@ fn every_variant_declares_the_interface_of_its_wgsl() {
 
 #[test]
 fn every_shader_file_is_used_by_some_variant() {
-    let variants = dcirnet::ops::all_variants();
+    let variants = all_variants();
     for name in shader_names() {
         assert!(
             variants.iter().any(|v| v.key.shader == name),

@@ -4,6 +4,7 @@
 //! printed as the paper's tables in the official and strict variants
 //! (docs/design.md#evaluation-protocols).
 
+use crate::cli::default_weights::weights_path;
 use crate::cli::progress;
 use crate::cli::runner::FrameRunner;
 use dcirnet::eval::baseline::{fill_depth, FillOptions};
@@ -11,9 +12,8 @@ use dcirnet::eval::datasets::{
     DredsDataset, DredsOptions, Sample, Split, TransCgDataset, TransCgOptions,
 };
 use dcirnet::eval::{evaluate_with, Protocol};
+use dcirnet::io::input::DepthRange;
 use dcirnet::io::DepthMap;
-use dcirnet::model::default_weights::weights_path;
-use dcirnet::model::input::DepthRange;
 use dcirnet::{Error, Result};
 use std::path::{Path, PathBuf};
 

@@ -20,11 +20,11 @@ pub mod request;
 pub mod routes;
 pub mod worker;
 
+use crate::cli::default_weights::weights_path;
 use crate::cli::serve::health::Health;
 use crate::cli::serve::routes::{AppState, Limits};
 use crate::cli::serve::worker::{WorkerSetup, MAX_PREPARED};
-use dcirnet::model::default_weights::weights_path;
-use dcirnet::model::input::DepthRange;
+use dcirnet::io::input::DepthRange;
 use dcirnet::{DcirNet, Error, Result};
 use std::io::Write;
 use std::net::SocketAddr;
