@@ -147,8 +147,32 @@ fn non_finite_weights_and_a_depth_without_valid_pixels_are_warned_about() {
     let o = dcirnet(&complete_args(&rgb, &zeros, &out));
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let err = stderr(&o);
+    let named = format!(
+        "dcirnet: warning: {}: the raw depth has no valid pixel (0 of 48",
+        zeros.display()
+    );
+    assert!(err.contains(&named), "{err}");
+    // In batch mode too, the warning names the frame it belongs to (and only that one).
+    let (rgbs, depths) = (dir.path().join("b/rgb"), dir.path().join("b/depth"));
+    for d in [&rgbs, &depths] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    for name in ["a.png", "z.png"] {
+        std::fs::copy(&rgb, rgbs.join(name)).unwrap();
+    }
+    std::fs::copy(&depth, depths.join("a.png")).unwrap();
+    std::fs::copy(&zeros, depths.join("z.png")).unwrap();
+    let outs = dir.path().join("b/out");
+    let o = dcirnet(&complete_args(&rgbs, &depths, &outs));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let err = stderr(&o);
+    let warned: Vec<&str> = err.lines().filter(|l| l.contains("warning")).collect();
+    assert_eq!(warned.len(), 1, "{err}");
     assert!(
-        err.contains("dcirnet: warning: the raw depth has no valid pixel (0 of 48"),
+        warned[0].contains(&format!(
+            "{}: the raw depth has no valid pixel",
+            depths.join("z.png").display()
+        )),
         "{err}"
     );
     // The sound inputs give no warning.

@@ -146,7 +146,11 @@ impl Predictor {
             Predictor::Fill(opts) => fill_depth(&s.rgb, &s.raw, opts),
             Predictor::Model(runner, _) => {
                 let (w, h) = s.gt.size();
-                let depth = runner.complete(h as usize, w as usize, &s.rgb.data, &s.raw.metres)?;
+                let (depth, warnings) =
+                    runner.complete(h as usize, w as usize, &s.rgb.data, &s.raw.metres)?;
+                for warning in warnings {
+                    crate::cli::runner::warn(&format!("{}: {warning}", s.id));
+                }
                 DepthMap::new(w, h, depth)
             }
         }

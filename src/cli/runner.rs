@@ -4,7 +4,7 @@
 //! network smaller than its default size (a device limit), that is said once on stderr.
 
 use dcirnet::io::input::DepthRange;
-use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext, Result};
+use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext, Result, Warning};
 use std::path::Path;
 
 /// The model, its context, and the completer of the last frame size.
@@ -79,19 +79,17 @@ impl FrameRunner {
     }
 
     /// Completes one frame: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`; returns the
-    /// completed depth at the frame size, after printing the frame's warnings on stderr.
+    /// completed depth at the frame size and the frame's warnings, for the caller to print
+    /// with the name of the frame they belong to.
     pub fn complete(
         &mut self,
         height: usize,
         width: usize,
         rgb: &[u8],
         depth: &[f32],
-    ) -> Result<Vec<f32>> {
+    ) -> Result<(Vec<f32>, Vec<Warning>)> {
         let out = self.completer(height, width)?.complete(rgb, depth)?;
-        for w in &out.warnings {
-            warn(&w.to_string());
-        }
-        Ok(out.depth)
+        Ok((out.depth, out.warnings))
     }
 
     /// How many completers were prepared so far (one per change of frame size).

@@ -115,7 +115,8 @@ pub fn frame_inputs(files: &FrameFiles) -> [Input<'_>; 2] {
 pub struct FrameDone {
     /// A summary line for stdout.
     pub summary: String,
-    /// Warnings for stderr (depths a PNG could not hold), each one line naming its file.
+    /// Warnings for stderr (a degenerate raw depth, depths a PNG could not hold), each one line
+    /// naming its file.
     pub warnings: Vec<String>,
 }
 
@@ -136,13 +137,16 @@ pub fn complete_frame(
         _ => None,
     };
     let (h, w) = (raw.height as usize, raw.width as usize);
-    let depth = runner.complete(h, w, &rgb.data, &raw.metres)?;
+    let (depth, frame_warnings) = runner.complete(h, w, &rgb.data, &raw.metres)?;
     let completed = DepthMap::new(raw.width, raw.height, depth)?;
     let (nh, nw) = runner.net_size().unwrap_or((h, w));
     let mut summary = format!("{}: {w}x{h} completed at {nw}x{nh}", files.rgb.display());
     let inputs = [files.rgb.as_path(), files.depth.as_path()];
     let mut written: Vec<&Path> = Vec::new();
-    let mut warnings = Vec::new();
+    let mut warnings: Vec<String> = frame_warnings
+        .iter()
+        .map(|w| format!("warning: {}: {w}", files.depth.display()))
+        .collect();
     let result = (|| -> Result<()> {
         if let Some(p) = &files.output {
             let notes = write_completed_depth(p, &completed, format, &inputs)?;
