@@ -5,7 +5,7 @@
 //!
 //! Mutation fuzzing of every loader, shared by the test suite (`tests/fuzz_loaders.rs`, a fixed
 //! number of cases) and `cargo xtask fuzz LOADER --seconds N` (long runs):
-//! - [`mutate`]: the mutator (bit flips, truncations, grown and shrunk length fields, huge
+//! - [`mutate`](mod@mutate): the mutator (bit flips, truncations, grown and shrunk length fields, huge
 //!   numbers written over binary and text fields) and its seeded generator;
 //! - [`loaders`]: each loader on bytes in memory, with valid seed files made in memory;
 //! - [`craft`]: hand-made hostile files (headers claiming huge sizes);

@@ -69,7 +69,7 @@ const INTERESTING_TEXT: [&str; 12] = [
 
 /// `seed` with one to four random edits: a bit flip, a byte set to an extreme value, a
 /// truncation, a little- or big-endian integer field (2, 4 or 8 bytes) set to an
-/// [`INTERESTING`] value or grown or shrunk by a little, a decimal number in text replaced by
+/// `INTERESTING` value or grown or shrunk by a little, a decimal number in text replaced by
 /// an extreme one, a range deleted or duplicated, random bytes.
 pub fn mutate(seed: &[u8], rng: &mut Rng) -> Vec<u8> {
     let mut out = seed.to_vec();
