@@ -68,32 +68,38 @@ pub fn time_prepared(
     Ok((first, per))
 }
 
+/// C[M,N] = A[M,K] · B[K,N] on the CPU (row-major, contiguous).
+pub fn sgemm((m, k, n): (usize, usize, usize), a: &[f32], b: &[f32], c: &mut [f32]) {
+    assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    // SAFETY: the asserts above: the slices hold m*k, k*n and m*n elements with these strides.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            k as isize,
+            1,
+            b.as_ptr(),
+            n as isize,
+            1,
+            0.0,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
 fn time_sgemm(m: usize, k: usize, n: usize, min: Duration) -> f64 {
     let mut rng = SmallRng::seed_from_u64(2);
     let a = random(m * k, &mut rng);
     let b = random(k * n, &mut rng);
-    let c = vec![0.0f32; m * n];
-    let once = || {
+    let mut c = vec![0.0f32; m * n];
+    let mut once = || {
         let t = Instant::now();
-        // SAFETY: the slices hold m*k, k*n and m*n elements with the row strides given.
-        unsafe {
-            matrixmultiply::sgemm(
-                m,
-                k,
-                n,
-                1.0,
-                a.as_ptr(),
-                k as isize,
-                1,
-                b.as_ptr(),
-                n as isize,
-                1,
-                0.0,
-                c.as_ptr() as *mut f32,
-                n as isize,
-                1,
-            );
-        }
+        sgemm((m, k, n), &a, &b, &mut c);
         t.elapsed().as_secs_f64()
     };
     once();

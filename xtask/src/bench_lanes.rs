@@ -14,17 +14,37 @@ use rand::SeedableRng;
 use std::time::{Duration, Instant};
 use wgpu::util::DeviceExt;
 
+/// The bindings and entry point of the SSBO variants.
+const SSBO_HEADER: &str = "struct Params { m: u32, n: u32, k: u32, pad: u32 }
+@group(0) @binding(0) var<uniform> p: Params;
+@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> b: array<f32>;
+@group(0) @binding(3) var<storage, read_write> c: array<f32>;
+@compute @workgroup_size(8, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+";
+
+/// The SSBO variants' stores: accumulator (i, j) to row row0 + i, column col0 + 8j.
+fn stores(tm: usize, tn: usize) -> String {
+    let mut s = String::new();
+    for i in 0..tm {
+        for j in 0..tn {
+            s += &format!(
+                "    if (row0 + {i}u < p.m && col0 + {}u < p.n) {{ c[(row0 + {i}u) * p.n + col0 + {}u] = acc{i}_{j}; }}\n",
+                8 * j,
+                8 * j
+            );
+        }
+    }
+    s += "}\n";
+    s
+}
+
 /// The WGSL of one block shape: TM rows x TN columns per invocation, the TN columns of a lane
 /// 8 apart so that lane i of the workgroup reads column base + 8j + i.
 fn source(tm: usize, tn: usize) -> String {
     let mut s = String::new();
-    s += "struct Params { m: u32, n: u32, k: u32, pad: u32 }\n";
-    s += "@group(0) @binding(0) var<uniform> p: Params;\n";
-    s += "@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;\n";
-    s += "@group(0) @binding(2) var<storage, read> b: array<f32>;\n";
-    s += "@group(0) @binding(3) var<storage, read_write> c: array<f32>;\n";
-    s += "@compute @workgroup_size(8, 1, 1)\n";
-    s += "fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {\n";
+    s += SSBO_HEADER;
     s += &format!("    let row0 = wid.y * {tm}u;\n");
     s += &format!("    let col0 = wid.x * {}u + lid.x;\n", 8 * tn);
     s += "    let kq = p.k / 4u;\n";
@@ -53,16 +73,7 @@ fn source(tm: usize, tn: usize) -> String {
         }
     }
     s += "    }\n";
-    for i in 0..tm {
-        for j in 0..tn {
-            s += &format!(
-                "    if (row0 + {i}u < p.m && col0 + {}u < p.n) {{ c[(row0 + {i}u) * p.n + col0 + {}u] = acc{i}_{j}; }}\n",
-                8 * j,
-                8 * j
-            );
-        }
-    }
-    s += "}\n";
+    s += &stores(tm, tn);
     s
 }
 
@@ -71,13 +82,7 @@ fn source(tm: usize, tn: usize) -> String {
 /// `subgroupBroadcast`, so no lane gathers a row another lane also gathers; TN columns per lane.
 fn source_subgroup(tn: usize) -> String {
     let mut s = String::new();
-    s += "struct Params { m: u32, n: u32, k: u32, pad: u32 }\n";
-    s += "@group(0) @binding(0) var<uniform> p: Params;\n";
-    s += "@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;\n";
-    s += "@group(0) @binding(2) var<storage, read> b: array<f32>;\n";
-    s += "@group(0) @binding(3) var<storage, read_write> c: array<f32>;\n";
-    s += "@compute @workgroup_size(8, 1, 1)\n";
-    s += "fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {\n";
+    s += SSBO_HEADER;
     s += "    let row0 = wid.y * 8u;\n";
     s += &format!("    let col0 = wid.x * {}u + lid.x;\n", 8 * tn);
     s += "    let kq = p.k / 4u;\n";
@@ -104,16 +109,7 @@ fn source_subgroup(tn: usize) -> String {
         }
     }
     s += "    }\n";
-    for i in 0..8 {
-        for j in 0..tn {
-            s += &format!(
-                "    if (row0 + {i}u < p.m && col0 + {}u < p.n) {{ c[(row0 + {i}u) * p.n + col0 + {}u] = acc{i}_{j}; }}\n",
-                8 * j,
-                8 * j
-            );
-        }
-    }
-    s += "}\n";
+    s += &stores(8, tn);
     s
 }
 
@@ -308,25 +304,7 @@ fn time_block(
     let got: Vec<f32> = bytemuck::cast_slice(&view).to_vec();
     drop(view);
     let mut want = vec![0.0f32; m * n];
-    // SAFETY: the slices hold m*k, k*n and m*n elements with the row strides given.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            a.as_ptr(),
-            k as isize,
-            1,
-            b.as_ptr(),
-            n as isize,
-            1,
-            0.0,
-            want.as_mut_ptr(),
-            n as isize,
-            1,
-        );
-    }
+    crate::bench_gemm::sgemm((m, k, n), &a, &b, &mut want);
     Ok((first, per, dcirnet::cpu::max_rel_error(&got, &want)))
 }
 
