@@ -5,6 +5,7 @@
 
 use dcirnet::io::depth::{read_depth, write_png_u16, DepthMap};
 use dcirnet::io::image::write_gray_png;
+use dcirnet::testing::craft::png_claiming;
 #[path = "support/serve_client.rs"]
 mod serve_client;
 
@@ -242,32 +243,6 @@ fn several_outputs_come_as_a_multipart_reply_equal_to_the_command_lines_files() 
     assert_eq!(parts[1].2, CLI.preview);
     assert_eq!(parts[2].1, "application/x-ply");
     assert_eq!(parts[2].2, CLI.ply);
-}
-
-/// A PNG with its IHDR patched to claim `w × h` (CRC fixed), the rest as it was.
-fn png_claiming(png: &[u8], w: u32, h: u32) -> Vec<u8> {
-    let mut v = png.to_vec();
-    assert_eq!(&v[12..16], b"IHDR");
-    v[16..20].copy_from_slice(&w.to_be_bytes());
-    v[20..24].copy_from_slice(&h.to_be_bytes());
-    let crc = crc32(&v[12..29]);
-    v[29..33].copy_from_slice(&crc.to_be_bytes());
-    v
-}
-
-fn crc32(data: &[u8]) -> u32 {
-    let mut c = 0xFFFF_FFFFu32;
-    for &b in data {
-        c ^= b as u32;
-        for _ in 0..8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
 }
 
 /// The CLI's one-line message for `rgb`/`depth` files of these names and contents, run in a

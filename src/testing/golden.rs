@@ -26,6 +26,17 @@ pub fn hwc(gold: &WeightStore, name: &str) -> Result<(Vec<f32>, usize)> {
     Ok((chw_to_hwc(&data, shape[1]), shape[1]))
 }
 
+/// A golden file's frame as the completer takes it: RGB bytes (its [0, 1] values times 255,
+/// rounded) and raw depth in metres.
+pub fn frame(gold: &WeightStore) -> Result<(Vec<u8>, Vec<f32>)> {
+    let (rgb, _) = hwc(gold, "rgb")?;
+    let (depth, _) = hwc(gold, "depth_raw")?;
+    Ok((
+        rgb.iter().map(|v| (v * 255.0).round() as u8).collect(),
+        depth,
+    ))
+}
+
 /// One run of the network on a golden file's inputs.
 pub struct GoldenRun {
     /// The golden's RGB as bytes (its [0, 1] values times 255, rounded) and raw depth in metres.
@@ -48,9 +59,7 @@ impl GoldenRun {
         profile: KernelProfile,
         (h, w): (usize, usize),
     ) -> Result<GoldenRun> {
-        let (rgb, _) = hwc(gold, "rgb")?;
-        let (depth, _) = hwc(gold, "depth_raw")?;
-        let rgb: Vec<u8> = rgb.iter().map(|v| (v * 255.0).round() as u8).collect();
+        let (rgb, depth) = frame(gold)?;
         let mut options = CompleterOptions::at_frame_size(h, w);
         options.debug_outputs = true;
         options.profile = Some(profile);

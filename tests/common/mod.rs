@@ -112,17 +112,11 @@ pub mod golden {
 
     /// The golden frame at one size as the completer takes it: RGB bytes and raw depth.
     pub fn frame(store: &WeightStore) -> (Vec<u8>, Vec<f32>) {
-        let (rgb, _) = hwc(store, "rgb");
-        let (depth, _) = hwc(store, "depth_raw");
-        (
-            rgb.iter().map(|v| (v * 255.0).round() as u8).collect(),
-            depth,
-        )
+        dcirnet::testing::golden::frame(store).expect("golden frame")
     }
 
     /// A `[1, C, h, w]` tensor of the golden, as channels-last `[h·w, C]`.
     pub fn hwc(store: &WeightStore, name: &str) -> (Vec<f32>, usize) {
-        let (shape, data) = store.get_any(name).expect("golden tensor");
-        (dcirnet::io::layout::chw_to_hwc(&data, shape[1]), shape[1])
+        dcirnet::testing::golden::hwc(store, name).expect("golden tensor")
     }
 }
