@@ -3,9 +3,10 @@
 
 use std::process::Command;
 
-fn xtask(args: &[&str]) -> std::process::Output {
+fn xtask(args: &[&str], env: &[(&str, &str)]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_xtask"))
         .args(args)
+        .envs(env.iter().copied())
         // The paths it reads (tests/golden, xtask/reference) are relative to the repository root.
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .output()
@@ -15,7 +16,11 @@ fn xtask(args: &[&str]) -> std::process::Output {
 #[test]
 fn a_cpu_adapter_is_refused_without_dry_run() {
     let dir = tempfile::tempdir().unwrap();
-    let out = xtask(&["gpu-check", "--out", dir.path().to_str().unwrap()]);
+    // lavapipe by name, so that a machine that also has a GPU still tests the refusal.
+    let out = xtask(
+        &["gpu-check", "--out", dir.path().to_str().unwrap()],
+        &[("WGPU_ADAPTER_NAME", "llvmpipe")],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(
@@ -27,15 +32,18 @@ fn a_cpu_adapter_is_refused_without_dry_run() {
 #[test]
 fn the_dry_run_checks_the_gpu_profile_and_prints_the_table_last() {
     let dir = tempfile::tempdir().unwrap();
-    let out = xtask(&[
-        "gpu-check",
-        "--dry-run",
-        "--no-cold-start",
-        "--runs",
-        "1",
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    let out = xtask(
+        &[
+            "gpu-check",
+            "--dry-run",
+            "--no-cold-start",
+            "--runs",
+            "1",
+            "--out",
+            dir.path().to_str().unwrap(),
+        ],
+        &[],
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
