@@ -68,7 +68,7 @@ pub fn time_prepared(
     Ok((first, per))
 }
 
-/// C[M,N] = A[M,K] · B[K,N] on the CPU (row-major, contiguous).
+/// `C[M,N] = A[M,K] · B[K,N]` on the CPU (row-major, contiguous).
 pub fn sgemm((m, k, n): (usize, usize, usize), a: &[f32], b: &[f32], c: &mut [f32]) {
     assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
     // SAFETY: the asserts above: the slices hold m*k, k*n and m*n elements with these strides.
