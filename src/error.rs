@@ -36,6 +36,15 @@ pub enum Error {
         groups: u32,
         limit: u32,
     },
+    /// A kernel needs more of a per-kernel resource than the device grants (a browser gives
+    /// WebGPU's defaults unless asked for more).
+    #[error("kernel {kernel} needs {needs} for {limit_name}, over the device's limit of {limit}")]
+    KernelOverLimit {
+        kernel: String,
+        limit_name: &'static str,
+        needs: u32,
+        limit: u32,
+    },
     /// Data handed to the graph does not match the tensor it is meant for.
     #[error("tensor '{name}': {reason}")]
     Tensor { name: String, reason: String },

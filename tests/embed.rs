@@ -154,4 +154,21 @@ fn warm_up_reports_every_kernel_once_and_changes_no_result() {
             .all(|(a, b)| a.to_bits() == b.to_bits()),
         "warm-up changed the result"
     );
+    // The awaited path that the web page drives gives the same bits; its warm-up runs every
+    // kernel on this one device.
+    let awaited = pollster::block_on(async {
+        let completer = DepthCompleter::new_async(c, &net, &options).await?;
+        let steps = completer.warm_up_async(|_| {}).await?;
+        assert_eq!(steps.len(), n);
+        completer.complete_async(&rgb8, &depth).await
+    })
+    .unwrap()
+    .depth;
+    assert!(
+        awaited
+            .iter()
+            .zip(&without)
+            .all(|(a, b)| a.to_bits() == b.to_bits()),
+        "the awaited path differs from the blocking one"
+    );
 }

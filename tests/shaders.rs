@@ -3,6 +3,7 @@
 //! of kernel the networks dispatch. Needs no GPU.
 
 use dcirnet::completer::inference_graph;
+use dcirnet::context::BindingKind;
 use dcirnet::graph::DEFAULT_BINDING_LIMIT;
 use dcirnet::model::{schema, DcirConfig, WeightStore};
 use dcirnet::shader::{shader_names, KernelKey, KernelVariant};
@@ -54,6 +55,49 @@ fn every_variant_declares_the_interface_of_its_wgsl() {
             ))
         }
     });
+}
+
+#[test]
+fn every_variant_fits_webgpus_default_limits() {
+    // What a browser grants a page that asks for nothing more (the web page asks for all its
+    // adapter has, but a kernel must not depend on more than the defaults).
+    let defaults = dcirnet::wgpu::Limits::default();
+    check_all("pass WebGPU's default limits", |v| {
+        let needs = v.key.resources()?;
+        match needs.first_limit_passed(&defaults) {
+            None => Ok(()),
+            Some((name, limit, need)) => Err(format!("{name}: needs {need}, default {limit}")),
+        }
+    });
+}
+
+#[test]
+fn kernel_needs_are_read_from_the_wgsl_and_checked_against_a_device() {
+    let v = all_variants()
+        .into_iter()
+        .max_by_key(|v| v.key.resources().map_or(0, |r| r.workgroup_bytes))
+        .expect("variants");
+    let needs = v.key.resources().unwrap();
+    assert!(needs.workgroup_bytes > 0, "{}: {needs:?}", v.key);
+    let storage = v
+        .interface
+        .bindings
+        .iter()
+        .filter(|(_, k)| matches!(k, BindingKind::Read | BindingKind::Write))
+        .count();
+    assert_eq!(needs.storage_buffers as usize, storage, "{}", v.key);
+    let small = dcirnet::wgpu::Limits {
+        max_compute_workgroup_storage_size: needs.workgroup_bytes - 1,
+        ..Default::default()
+    };
+    assert_eq!(
+        needs.first_limit_passed(&small),
+        Some((
+            "max_compute_workgroup_storage_size",
+            needs.workgroup_bytes - 1,
+            needs.workgroup_bytes
+        ))
+    );
 }
 
 #[test]
@@ -140,4 +184,32 @@ fn the_networks_dispatch_only_listed_variants_with_their_interfaces() {
         "kernels dispatched but not in ops::all_variants (first node): {unlisted:#?}"
     );
     assert!(mismatched.is_empty(), "{mismatched:#?}");
+}
+
+/// A device that grants less than a kernel needs refuses the graph before anything is
+/// allocated, naming the kernel and the limit; WebGPU's defaults pass.
+#[test]
+fn a_graph_whose_kernel_passes_a_device_limit_is_refused_by_name() {
+    let net = zero_weights(DcirConfig::tiny());
+    let options = CompleterOptions::new(240, 320);
+    let defaults = dcirnet::wgpu::Limits::default();
+    for profile in KernelProfile::ALL {
+        let g =
+            inference_graph(&net, &options, profile, (240, 320), DEFAULT_BINDING_LIMIT).unwrap();
+        dcirnet::graph::check_limits(&g, &defaults).unwrap();
+        let narrow = dcirnet::wgpu::Limits {
+            max_storage_buffers_per_shader_stage: 2,
+            ..Default::default()
+        };
+        let e = dcirnet::graph::check_limits(&g, &narrow)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("kernel ")
+                && e.ends_with(
+                    "for max_storage_buffers_per_shader_stage, over the device's limit of 2"
+                ),
+            "{profile}: {e}"
+        );
+    }
 }

@@ -333,6 +333,7 @@ impl DepthCompleter {
 
     /// Prepares `net` on a host's device and queue (both are cheap clones). `adapter` lets the
     /// kernel profile follow the adapter type (CPU adapters get the register-blocked kernels).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn from_device(
         device: &wgpu::Device,
         queue: &wgpu::Queue,
@@ -346,8 +347,20 @@ impl DepthCompleter {
     }
 
     /// Prepares `net` on `ctx`: builds the graph, plans memory, uploads weights, creates every
-    /// pipeline and bind group.
+    /// pipeline and bind group. Blocks on [`DepthCompleter::new_async`]; not on the web.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new(ctx: &GpuContext, net: &DcirNet, options: &CompleterOptions) -> Result<Self> {
+        pollster::block_on(Self::new_async(ctx, net, options))
+    }
+
+    /// [`DepthCompleter::new`], awaited: the way on the web, where a device reports its errors
+    /// through the browser's event loop. A browser's device has what its adapter granted: a
+    /// kernel that needs more is refused here, with the limit it passes.
+    pub async fn new_async(
+        ctx: &GpuContext,
+        net: &DcirNet,
+        options: &CompleterOptions,
+    ) -> Result<Self> {
         let ctx = match options.profile {
             Some(p) if p != ctx.profile() => ctx.with_profile(p),
             _ => ctx.clone(),
@@ -373,7 +386,7 @@ impl DepthCompleter {
             check_limits(&built.graph, &limits)?;
             Ok(built)
         })?;
-        let graph = PreparedGraph::new(&ctx, &built.graph, "dcirnet")?;
+        let graph = PreparedGraph::new_async(&ctx, &built.graph, "dcirnet").await?;
         let textures = TextureIo::new(&ctx, (fw as u32, fh as u32))?;
         Ok(DepthCompleter {
             ctx,
@@ -407,8 +420,17 @@ impl DepthCompleter {
     /// })?;
     /// # Ok(()) }
     /// ```
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn warm_up(&self, progress: impl FnMut(WarmUpEvent<'_>)) -> Result<Vec<WarmUpStep>> {
         self.graph.warm_up(&self.ctx, progress)
+    }
+
+    /// [`DepthCompleter::warm_up`], awaited between kernels, on this device only.
+    pub async fn warm_up_async(
+        &self,
+        progress: impl FnMut(WarmUpEvent<'_>),
+    ) -> Result<Vec<WarmUpStep>> {
+        self.graph.warm_up_async(&self.ctx, progress).await
     }
 
     /// The size (height, width) the network runs at: the one asked for in
@@ -517,7 +539,14 @@ impl DepthCompleter {
     }
 
     /// Runs one frame and waits: RGB bytes `[H·W·3]` and raw depth in metres `[H·W]`.
+    /// Blocks on [`DepthCompleter::complete_async`]; not on the web.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn complete(&self, rgb: &[u8], depth: &[f32]) -> Result<Completion> {
+        pollster::block_on(self.complete_async(rgb, depth))
+    }
+
+    /// [`DepthCompleter::complete`], awaited: resolves when the results are read back.
+    pub async fn complete_async(&self, rgb: &[u8], depth: &[f32]) -> Result<Completion> {
         self.write_inputs(rgb, depth)?;
         let mut encoder =
             self.ctx
@@ -526,7 +555,7 @@ impl DepthCompleter {
                     label: Some("dcirnet"),
                 });
         self.encode(&mut encoder, FrameInput::Buffers, None)?;
-        let mut out = self.read_results(encoder)?;
+        let mut out = self.read_results_async(encoder).await?;
         let range = self.options.depth_range;
         if !depth.iter().any(|&d| range.contains(d)) {
             out.warnings.insert(
@@ -540,14 +569,22 @@ impl DepthCompleter {
     }
 
     /// Submits `encoder` (already holding this completer's work) and reads the results back.
+    /// Blocks on [`DepthCompleter::read_results_async`]; not on the web.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn read_results(&self, encoder: wgpu::CommandEncoder) -> Result<Completion> {
+        pollster::block_on(self.read_results_async(encoder))
+    }
+
+    /// [`DepthCompleter::read_results`], awaited.
+    pub async fn read_results_async(&self, encoder: wgpu::CommandEncoder) -> Result<Completion> {
         let mut wanted = vec![self.depth_out, self.coarse_out];
         if let Some(d) = self.debug {
             wanted.extend(d);
         }
         let mut got = self
             .graph
-            .read_back(&self.ctx, encoder, &wanted)?
+            .read_back_async(&self.ctx, encoder, &wanted)
+            .await?
             .into_iter();
         let depth = got.next().unwrap_or_default();
         let coarse = got.next().unwrap_or_default();

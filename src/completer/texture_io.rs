@@ -3,7 +3,7 @@
 //! storage texture. These run outside the graph (textures are per frame), in the same encoder.
 
 use crate::context::{GpuContext, Pipeline};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant, Slot};
 use bytemuck::{Pod, Zeroable};
 use std::sync::Arc;
@@ -106,17 +106,9 @@ impl TextureIo {
             label: Some("dcirnet/texture-io-params"),
             size: block.len() as u64,
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: true,
+            mapped_at_creation: false,
         });
-        params
-            .slice(..)
-            .get_mapped_range_mut()
-            .map_err(|e| Error::Gpu {
-                action: "mapping texture parameters".into(),
-                reason: e.to_string(),
-            })?
-            .copy_from_slice(&block);
-        params.unmap();
+        ctx.queue().write_buffer(&params, 0, &block);
         Ok(TextureIo {
             from_unorm: ctx
                 .pipelines()

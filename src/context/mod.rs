@@ -99,16 +99,21 @@ pub struct GpuContext {
 
 impl GpuContext {
     /// A headless context on the best adapter, honouring the environment ([`ContextOptions::from_env`]).
+    /// Blocks; not on the web, where [`GpuContext::new_async`] is the way.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new() -> Result<Self> {
         Self::with_options(&ContextOptions::from_env()?)
     }
 
-    /// A headless context chosen by `options`.
+    /// A headless context chosen by `options` (blocks: [`GpuContext::new_async`] without it).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn with_options(options: &ContextOptions) -> Result<Self> {
-        pollster::block_on(Self::create(options))
+        pollster::block_on(Self::new_async(options))
     }
 
-    async fn create(options: &ContextOptions) -> Result<Self> {
+    /// A headless context chosen by `options`, awaited: what a browser, where nothing may
+    /// block, calls (on native, [`GpuContext::with_options`] blocks on it).
+    pub async fn new_async(options: &ContextOptions) -> Result<Self> {
         let backends = options.backends.unwrap_or(wgpu::Backends::all());
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = backends;
@@ -185,6 +190,7 @@ impl GpuContext {
     /// on-disk shader cache, so a second device compiles on a second core and this device then
     /// finds its kernels in the cache. `None` for host-provided devices, other adapters, one
     /// core, a disabled Mesa cache (`MESA_SHADER_CACHE_DISABLE`), or `DCIRNET_PARALLEL_COMPILE=0`.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn compile_helper(&self) -> Option<(wgpu::Device, wgpu::Queue)> {
         let adapter = self.adapter.as_ref()?;
         let info = self.adapter_info.as_ref()?;
@@ -247,7 +253,8 @@ impl GpuContext {
         }
     }
 
-    /// Blocks until all submitted work is done.
+    /// Blocks until all submitted work is done. On the web it returns at once (the browser
+    /// runs the GPU's callbacks from its event loop): await [`GpuContext::idle`] there.
     pub fn wait_idle(&self) -> Result<()> {
         self.device
             .poll(wgpu::PollType::wait_indefinitely())
@@ -256,6 +263,20 @@ impl GpuContext {
                 action: "waiting for the GPU".into(),
                 reason: e.to_string(),
             })
+    }
+
+    /// Resolves when all work submitted so far is done; on native it blocks in
+    /// [`GpuContext::wait_idle`] and is then ready at once.
+    pub async fn idle(&self) -> Result<()> {
+        let (signal, done) = futures_channel::oneshot::channel();
+        self.queue.on_submitted_work_done(move || {
+            let _ = signal.send(());
+        });
+        self.wait_idle()?;
+        done.await.map_err(|_| Error::Gpu {
+            action: "waiting for the GPU".into(),
+            reason: "the device was lost".into(),
+        })
     }
 }
 
@@ -294,6 +315,14 @@ async fn choose_adapter(
     name: Option<&str>,
 ) -> Result<wgpu::Adapter> {
     let mut adapters = instance.enumerate_adapters(backends).await;
+    if adapters.is_empty() {
+        // WebGPU lists no adapters; it grants one on request.
+        let options = wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            ..Default::default()
+        };
+        adapters.extend(instance.request_adapter(&options).await.ok());
+    }
     if adapters.is_empty() {
         return Err(Error::NoAdapter(format!(
             "no GPU adapter found (backends {backends:?}). {NO_VULKAN_ADVICE}"

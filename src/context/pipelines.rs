@@ -86,6 +86,10 @@ pub fn build(
         shader: label.clone(),
         reason,
     })?;
+    // Natively a shader's errors are caught here, with its name. On the web an error scope
+    // resolves only through the browser's event loop: there the graph's own scope
+    // (`PreparedGraph::new_async`) reports them, with wgpu's message naming the label.
+    #[cfg(not(target_arch = "wasm32"))]
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(&label),
@@ -140,6 +144,7 @@ pub fn build(
         compilation_options: Default::default(),
         cache: None,
     });
+    #[cfg(not(target_arch = "wasm32"))]
     if let Some(err) = pollster::block_on(scope.pop()) {
         return Err(Error::Shader {
             shader: label,

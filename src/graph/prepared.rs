@@ -22,7 +22,10 @@ struct PreparedDispatch {
     bind_group: wgpu::BindGroup,
     workgroups: [u32; 3],
     kernel: KernelKey,
+    // Read by the native warm-up's second device only.
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     signature: BindingSignature,
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     params: Vec<u32>,
 }
 
@@ -68,8 +71,9 @@ fn gpu_err(action: &str) -> impl Fn(wgpu::Error) -> Error + '_ {
 }
 
 /// Checks `graph` against a device's `limits` before anything is allocated: every tensor within
-/// `max_storage_buffer_binding_size`, every dispatch within `max_compute_workgroups_per_dimension`.
-/// The error names the tensor or kernel and the limit.
+/// `max_storage_buffer_binding_size`, every dispatch within `max_compute_workgroups_per_dimension`,
+/// every kernel's bindings, workgroup size and workgroup memory within the device's
+/// ([`KernelResources`](crate::shader::KernelResources)). The error names the tensor or kernel and the limit.
 pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
     let max_binding = limits.max_storage_buffer_binding_size;
     for t in graph.tensors() {
@@ -86,6 +90,27 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
                 bytes,
                 limit_name: "max_storage_buffer_binding_size",
                 limit: max_binding,
+            });
+        }
+    }
+    let mut kernels: Vec<&KernelKey> = graph
+        .nodes()
+        .iter()
+        .flat_map(|n| n.dispatches.iter().map(|d| &d.kernel))
+        .collect();
+    kernels.sort();
+    kernels.dedup();
+    for key in kernels {
+        let needs = key.resources().map_err(|reason| Error::Shader {
+            shader: key.to_string(),
+            reason,
+        })?;
+        if let Some((limit_name, limit, needs)) = needs.first_limit_passed(limits) {
+            return Err(Error::KernelOverLimit {
+                kernel: key.to_string(),
+                limit_name,
+                needs,
+                limit,
             });
         }
     }
@@ -109,6 +134,7 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
 /// packed into chunks and uploaded.
 fn allocate_tensors(
     device: &wgpu::Device,
+    queue: &wgpu::Queue,
     limits: &wgpu::Limits,
     plan: &MemoryPlan,
     tensors: &[TensorInfo],
@@ -160,34 +186,24 @@ fn allocate_tensors(
     }
     let (chunks, chunk_fill) = weight_chunks(limits, &weights);
     for (c, members) in chunks.iter().enumerate() {
+        // Written through the queue, not mapped at creation: a browser refuses such mappings
+        // once its shared memory for them runs short, and the queue's copy costs little.
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(&format!("{label}/weights{c}")),
             size: chunk_fill[c],
             usage,
-            mapped_at_creation: true,
+            mapped_at_creation: false,
         });
-        {
-            let mut view = buffer
-                .slice(..)
-                .get_mapped_range_mut()
-                .map_err(|e| Error::Gpu {
-                    action: "mapping the weight buffer".into(),
-                    reason: e.to_string(),
-                })?;
-            for &(t, off) in members {
-                if let TensorKind::Weight(data) = &tensors[t].kind {
-                    let src: &[u8] = bytemuck::cast_slice(data.as_slice());
-                    view.slice(off as usize..off as usize + src.len())
-                        .copy_from_slice(src);
-                }
-                locations[t] = Some(Location {
-                    buffer: buffers.len(),
-                    offset: off,
-                    size: padded(tensors[t].bytes()),
-                });
+        for &(t, off) in members {
+            if let TensorKind::Weight(data) = &tensors[t].kind {
+                queue.write_buffer(&buffer, off, bytemuck::cast_slice(data.as_slice()));
             }
+            locations[t] = Some(Location {
+                buffer: buffers.len(),
+                offset: off,
+                size: padded(tensors[t].bytes()),
+            });
         }
-        buffer.unmap();
         buffers.push(buffer);
     }
     Ok((buffers, locations))
@@ -233,6 +249,7 @@ struct ParamBuffer {
 /// Uploads the parameters of `all` dispatches, one slot each, in order.
 fn upload_params(
     device: &wgpu::Device,
+    queue: &wgpu::Queue,
     limits: &wgpu::Limits,
     all: &[(usize, &super::Dispatch)],
     label: &str,
@@ -257,17 +274,9 @@ fn upload_params(
         label: Some(&format!("{label}/params")),
         size: uniform_bytes.len() as u64,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: true,
+        mapped_at_creation: false,
     });
-    uniforms
-        .slice(..)
-        .get_mapped_range_mut()
-        .map_err(|e| Error::Gpu {
-            action: "mapping the parameter buffer".into(),
-            reason: e.to_string(),
-        })?
-        .copy_from_slice(&uniform_bytes);
-    uniforms.unmap();
+    queue.write_buffer(&uniforms, 0, &uniform_bytes);
     Ok(ParamBuffer {
         buffer: uniforms,
         slot: ualign,
@@ -354,7 +363,14 @@ fn bind_dispatches(
 impl PreparedGraph {
     /// Plans memory, uploads weights and builds pipelines and bind groups for `graph` on `ctx`.
     /// Fails with a clear error (never a panic) when a tensor or dispatch passes a device limit.
+    /// Blocks on [`PreparedGraph::new_async`]; not on the web.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn new(ctx: &GpuContext, graph: &Graph, label: &str) -> Result<Self> {
+        pollster::block_on(Self::new_async(ctx, graph, label))
+    }
+
+    /// [`PreparedGraph::new`], awaited: the device's error reports arrive as futures.
+    pub async fn new_async(ctx: &GpuContext, graph: &Graph, label: &str) -> Result<Self> {
         let device = ctx.device();
         let limits = device.limits();
         check_limits(graph, &limits)?;
@@ -364,19 +380,21 @@ impl PreparedGraph {
 
         let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-        let (mut buffers, locations) = allocate_tensors(device, &limits, &plan, tensors, label)?;
+        let queue = ctx.queue();
+        let (mut buffers, locations) =
+            allocate_tensors(device, queue, &limits, &plan, tensors, label)?;
         // Every dispatch in execution order, with the node it belongs to.
         let all: Vec<(usize, &super::Dispatch)> = order
             .iter()
             .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))
             .collect();
-        let params = upload_params(device, &limits, &all, label)?;
+        let params = upload_params(device, queue, &limits, &all, label)?;
         let bound = bind_dispatches(ctx, graph, &order, &params, &buffers, &locations)?;
         buffers.push(params.buffer);
-        if let Some(e) = pollster::block_on(oom.pop()) {
+        if let Some(e) = oom.pop().await {
             return Err(gpu_err("allocating the graph's buffers")(e));
         }
-        if let Some(e) = pollster::block_on(validation.pop()) {
+        if let Some(e) = validation.pop().await {
             return Err(gpu_err("preparing the graph")(e));
         }
         Ok(PreparedGraph {
@@ -506,6 +524,7 @@ impl PreparedGraph {
     }
 
     /// The binding signature and parameter words of dispatch `i`.
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     pub(super) fn dispatch_interface(&self, i: usize) -> (&BindingSignature, &[u32]) {
         let d = &self.dispatches[i];
         (&d.signature, &d.params)
@@ -553,6 +572,7 @@ impl PreparedGraph {
 
     /// Writes the inputs, runs the graph, waits, and reads back `outputs`. A convenience for
     /// tests and the command line; hosts use [`PreparedGraph::encode`].
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn run(
         &self,
         ctx: &GpuContext,
@@ -571,8 +591,20 @@ impl PreparedGraph {
         self.read_back(ctx, encoder, outputs)
     }
 
-    /// Reads back `outputs` after the work already recorded in `encoder`: copies, submits, waits.
+    /// Reads back `outputs` after the work already recorded in `encoder`: copies, submits, waits
+    /// (blocks on [`PreparedGraph::read_back_async`]; not on the web).
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn read_back(
+        &self,
+        ctx: &GpuContext,
+        encoder: wgpu::CommandEncoder,
+        outputs: &[TensorId],
+    ) -> Result<Vec<Vec<f32>>> {
+        pollster::block_on(self.read_back_async(ctx, encoder, outputs))
+    }
+
+    /// [`PreparedGraph::read_back`], awaited: resolves when the copies are mapped.
+    pub async fn read_back_async(
         &self,
         ctx: &GpuContext,
         mut encoder: wgpu::CommandEncoder,
@@ -600,12 +632,29 @@ impl PreparedGraph {
             staging.push((buf, bytes));
         }
         ctx.queue().submit([encoder.finish()]);
-        for (buf, _) in &staging {
-            buf.slice(..).map_async(wgpu::MapMode::Read, |_| {});
-        }
+        let mapped: Vec<_> = staging
+            .iter()
+            .map(|(buf, _)| {
+                let (signal, mapped) = futures_channel::oneshot::channel();
+                buf.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = signal.send(r);
+                });
+                mapped
+            })
+            .collect();
         ctx.wait_idle()?;
-        if let Some(e) = pollster::block_on(scope.pop()) {
+        if let Some(e) = scope.pop().await {
             return Err(gpu_err("running the graph")(e));
+        }
+        for m in mapped {
+            let result = m.await.map_err(|_| Error::Gpu {
+                action: "mapping a read-back buffer".into(),
+                reason: "the device was lost".into(),
+            })?;
+            result.map_err(|e| Error::Gpu {
+                action: "mapping a read-back buffer".into(),
+                reason: e.to_string(),
+            })?;
         }
         staging
             .iter()

@@ -11,10 +11,14 @@
 //! ([`GpuContext::compile_helper`]), about half of the kernels are compiled there, in parallel.
 
 use super::PreparedGraph;
-use crate::context::{build_pipeline, BindingKind, GpuContext};
+use crate::context::GpuContext;
+#[cfg(not(target_arch = "wasm32"))]
+use crate::context::{build_pipeline, BindingKind};
 use crate::error::Result;
+#[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use web_time::Instant;
 
 /// One kernel compiled (or found in the driver's cache) during [`PreparedGraph::warm_up`].
 #[derive(Clone, Debug)]
@@ -51,40 +55,79 @@ impl PreparedGraph {
     /// Dispatches every distinct pipeline of the graph once (one workgroup) and waits for each,
     /// calling `progress` before and after each. On drivers that compile at first dispatch this
     /// moves the whole compile here; elsewhere it costs a few milliseconds. Returns the steps.
+    /// Blocks; on the web [`PreparedGraph::warm_up_async`] is the way.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn warm_up(
         &self,
         ctx: &GpuContext,
         progress: impl FnMut(WarmUpEvent<'_>),
     ) -> Result<Vec<WarmUpStep>> {
         let firsts = self.first_dispatch_of_each_pipeline();
-        let mut report = Reporter {
-            progress,
-            total: firsts.len(),
-            steps: Vec::with_capacity(firsts.len()),
-        };
-        let helper = ctx.compile_helper();
-        let (mine, theirs) = match helper {
-            Some(_) => self.split_for_two(&firsts),
-            None => (firsts, Vec::new()),
-        };
+        let mut report = Reporter::new(progress, firsts.len());
+        match ctx.compile_helper() {
+            Some(helper) => self.warm_up_beside(ctx, helper, &firsts, &mut report)?,
+            None => pollster::block_on(self.warm_up_each(ctx, &firsts, &mut report))?,
+        }
+        Ok(report.steps)
+    }
+
+    /// [`PreparedGraph::warm_up`], awaited between kernels (so that a page can show progress),
+    /// all on this device.
+    pub async fn warm_up_async(
+        &self,
+        ctx: &GpuContext,
+        progress: impl FnMut(WarmUpEvent<'_>),
+    ) -> Result<Vec<WarmUpStep>> {
+        let firsts = self.first_dispatch_of_each_pipeline();
+        let mut report = Reporter::new(progress, firsts.len());
+        self.warm_up_each(ctx, &firsts, &mut report).await?;
+        Ok(report.steps)
+    }
+
+    /// Dispatches each of `kernels` once on this device, one after another, with progress.
+    async fn warm_up_each<F: FnMut(WarmUpEvent<'_>)>(
+        &self,
+        ctx: &GpuContext,
+        kernels: &[usize],
+        report: &mut Reporter<F>,
+    ) -> Result<()> {
+        for &i in kernels {
+            let kernel = self.dispatch_kernel(i).to_string();
+            report.starting(&kernel);
+            let elapsed = self.dispatch_once(ctx, i).await?;
+            report.done(kernel, elapsed);
+        }
+        Ok(())
+    }
+
+    /// The warm-up with a second device ([`GpuContext::compile_helper`]) compiling about half
+    /// of the kernels on another core; this device then loads those from the driver's cache.
+    #[cfg(not(target_arch = "wasm32"))]
+    fn warm_up_beside<F: FnMut(WarmUpEvent<'_>)>(
+        &self,
+        ctx: &GpuContext,
+        (device, queue): (wgpu::Device, wgpu::Queue),
+        firsts: &[usize],
+        report: &mut Reporter<F>,
+    ) -> Result<()> {
+        let (mine, theirs) = self.split_for_two(firsts);
+        let here = |i: usize| pollster::block_on(self.dispatch_once(ctx, i));
         let helped = std::thread::scope(|scope| -> Result<Vec<usize>> {
             let (tx, rx) = mpsc::channel::<(usize, Duration)>();
             let theirs = &theirs;
-            let worker = helper.map(|(device, queue)| {
-                scope.spawn(move || {
-                    for &i in theirs {
-                        let start = Instant::now();
-                        if self.compile_on(&device, &queue, i).is_err()
-                            || tx.send((i, start.elapsed())).is_err()
-                        {
-                            break;
-                        }
+            let worker = scope.spawn(move || {
+                for &i in theirs {
+                    let start = Instant::now();
+                    if self.compile_on(&device, &queue, i).is_err()
+                        || tx.send((i, start.elapsed())).is_err()
+                    {
+                        break;
                     }
-                    // Dropping the device lets Mesa finish writing its cache entries.
-                })
+                }
+                // Dropping the device lets Mesa finish writing its cache entries.
             });
             let mut helped = Vec::new();
-            let mut take = |report: &mut Reporter<_>, wait: bool| {
+            let mut take = |report: &mut Reporter<F>, wait: bool| {
                 while let Some((i, elapsed)) = if wait {
                     rx.recv().ok()
                 } else {
@@ -95,37 +138,36 @@ impl PreparedGraph {
                 }
             };
             for &i in &mine {
-                take(&mut report, false);
+                take(report, false);
                 let kernel = self.dispatch_kernel(i).to_string();
                 report.starting(&kernel);
-                let elapsed = self.dispatch_once(ctx, i)?;
+                let elapsed = here(i)?;
                 report.done(kernel, elapsed);
             }
-            take(&mut report, true);
-            if let Some(w) = worker {
-                // A panic in the helper only loses its share, which is compiled below.
-                let _ = w.join();
-            }
+            take(report, true);
+            // A panic in the helper only loses its share, which is compiled below.
+            let _ = worker.join();
             Ok(helped)
         })?;
         // The helper's kernels are in the driver's disk cache now: load them on this device.
         // Those it did not get to are compiled here, with progress.
         for &i in &theirs {
             if helped.contains(&i) {
-                self.dispatch_once(ctx, i)?;
+                here(i)?;
             } else {
                 let kernel = self.dispatch_kernel(i).to_string();
                 report.starting(&kernel);
-                let elapsed = self.dispatch_once(ctx, i)?;
+                let elapsed = here(i)?;
                 report.done(kernel, elapsed);
             }
         }
-        Ok(report.steps)
+        Ok(())
     }
 
     /// Splits `firsts` into this device's share and a helper's, longest first onto the less
     /// loaded one, with the WGSL length as the estimate of compile time (the unrolled GEMM bodies
     /// are both the longest and the slowest). Kernels with texture bindings stay here.
+    #[cfg(not(target_arch = "wasm32"))]
     fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
         let cost = |i: usize| self.dispatch_kernel(i).wgsl().map_or(0, |w| w.len());
         let mut by_cost: Vec<(usize, usize)> = firsts.iter().map(|&i| (cost(i), i)).collect();
@@ -149,7 +191,7 @@ impl PreparedGraph {
     }
 
     /// Dispatches dispatch `i` on one workgroup on the graph's own device and waits.
-    fn dispatch_once(&self, ctx: &GpuContext, i: usize) -> Result<Duration> {
+    async fn dispatch_once(&self, ctx: &GpuContext, i: usize) -> Result<Duration> {
         let start = Instant::now();
         let mut encoder = ctx
             .device()
@@ -164,13 +206,14 @@ impl PreparedGraph {
             self.record_one_workgroup(&mut pass, i);
         }
         ctx.queue().submit([encoder.finish()]);
-        ctx.wait_idle()?;
+        ctx.idle().await?;
         Ok(start.elapsed())
     }
 
     /// Builds dispatch `i`'s pipeline on another device and dispatches it once on one workgroup,
     /// with its real parameters and small zeroed buffers in place of its tensors (out-of-bounds
     /// accesses are clamped by wgpu's bounds checks), so that the driver compiles it there.
+    #[cfg(not(target_arch = "wasm32"))]
     fn compile_on(&self, device: &wgpu::Device, queue: &wgpu::Queue, i: usize) -> Result<()> {
         let (signature, params) = self.dispatch_interface(i);
         let pipeline = build_pipeline(device, self.dispatch_kernel(i), signature)?;
@@ -235,6 +278,14 @@ struct Reporter<F> {
 }
 
 impl<F: FnMut(WarmUpEvent<'_>)> Reporter<F> {
+    fn new(progress: F, total: usize) -> Self {
+        Reporter {
+            progress,
+            total,
+            steps: Vec::with_capacity(total),
+        }
+    }
+
     fn starting(&mut self, kernel: &str) {
         (self.progress)(WarmUpEvent::Starting {
             index: self.steps.len(),

@@ -37,7 +37,7 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::io::exr::{read_exr_bytes, write_exr, ExrImage};
+use crate::io::exr::{encode_exr, read_exr_bytes, write_exr, ExrImage};
 use crate::io::image::{decode_image, read_file};
 use crate::io::limits::check_image_size;
 use crate::io::npy::{io_reason, read_npy_bytes, NpyDtype};
@@ -373,6 +373,18 @@ pub fn write_depth_exr_channel(
     channel: &str,
     inputs: &[&Path],
 ) -> Result<()> {
+    let z = exr_depths(depth)?;
+    write_exr(path, depth.width, depth.height, &[(channel, &z)], inputs)
+}
+
+/// The file [`write_depth_exr`] writes, in memory (a browser's download).
+pub fn encode_depth_exr(depth: &DepthMap) -> Result<Vec<u8>> {
+    let z = exr_depths(depth)?;
+    encode_exr(depth.width, depth.height, &[(DEPTH_EXR_CHANNEL, &z)])
+}
+
+/// `depth`'s values as the EXR writers store them: NaN and ±infinity as 0 (no reading).
+fn exr_depths(depth: &DepthMap) -> Result<Vec<f32>> {
     if depth.metres.len() != depth.width as usize * depth.height as usize {
         return Err(Error::Shape(format!(
             "{} depth values for a {}×{} map",
@@ -381,12 +393,11 @@ pub fn write_depth_exr_channel(
             depth.height
         )));
     }
-    let z: Vec<f32> = depth
+    Ok(depth
         .metres
         .iter()
         .map(|&d| if d.is_finite() { d } else { 0.0 })
-        .collect();
-    write_exr(path, depth.width, depth.height, &[(channel, &z)], inputs)
+        .collect())
 }
 
 /// The depths [`write_depth_png`] could not store as they are.
@@ -408,6 +419,26 @@ pub fn write_depth_png(
     units_per_metre: f32,
     inputs: &[&Path],
 ) -> Result<PngDepthClamps> {
+    let (units, clamps) = png_depth_units(depth, units_per_metre)?;
+    write_png_u16(path, depth.width, depth.height, &units, inputs)?;
+    Ok(clamps)
+}
+
+/// The file [`write_depth_png`] writes, in memory, and the depths that did not fit.
+pub fn encode_depth_png(
+    depth: &DepthMap,
+    units_per_metre: f32,
+) -> Result<(Vec<u8>, PngDepthClamps)> {
+    let (units, clamps) = png_depth_units(depth, units_per_metre)?;
+    let buf = gray16(depth.width, depth.height, &units)?;
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    buf.write_to(&mut bytes, image::ImageFormat::Png)
+        .map_err(|e| Error::Shape(format!("encoding a 16-bit PNG: {e}")))?;
+    Ok((bytes.into_inner(), clamps))
+}
+
+/// `depth` in sensor units as [`write_depth_png`] stores it, and what had to be clamped.
+fn png_depth_units(depth: &DepthMap, units_per_metre: f32) -> Result<(Vec<u16>, PngDepthClamps)> {
     if !(units_per_metre.is_finite() && units_per_metre > 0.0) {
         return Err(Error::Shape(format!(
             "depth scale must be a positive number of units per metre, got {units_per_metre}"
@@ -434,8 +465,7 @@ pub fn write_depth_png(
             }
         })
         .collect();
-    write_png_u16(path, depth.width, depth.height, &units, inputs)?;
-    Ok(clamps)
+    Ok((units, clamps))
 }
 
 /// Writes a 16-bit grayscale PNG atomically.
@@ -446,17 +476,24 @@ pub fn write_png_u16(
     values: &[u16],
     inputs: &[&Path],
 ) -> Result<()> {
-    let buf =
-        image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_raw(width, height, values.to_vec())
-            .ok_or_else(|| {
-                Error::Shape(format!(
-                    "{} values for a {width}×{height} image",
-                    values.len()
-                ))
-            })?;
+    let buf = gray16(width, height, values)?;
     crate::io::atomic::write_atomic(path, inputs, |w| {
         buf.write_to(w, image::ImageFormat::Png)
             .map_err(|e| std::io::Error::other(e.to_string()).into())
+    })
+}
+
+/// A 16-bit grayscale image of `values`, checked against its size.
+fn gray16(
+    width: u32,
+    height: u32,
+    values: &[u16],
+) -> Result<image::ImageBuffer<image::Luma<u16>, Vec<u16>>> {
+    image::ImageBuffer::from_raw(width, height, values.to_vec()).ok_or_else(|| {
+        Error::Shape(format!(
+            "{} values for a {width}×{height} image",
+            values.len()
+        ))
     })
 }
 
@@ -464,6 +501,25 @@ pub fn write_png_u16(
 mod tests {
     use super::*;
     use crate::io::exr::{read_exr, write_exr};
+
+    #[test]
+    fn the_in_memory_encoders_give_the_files_the_writers_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let depth = DepthMap::new(3, 2, vec![0.5, f32::NAN, 1.25, 0.0, 2.0, 70.0]).unwrap();
+        let exr = dir.path().join("d.exr");
+        write_depth_exr(&exr, &depth, &[]).unwrap();
+        assert_eq!(
+            std::fs::read(&exr).unwrap(),
+            encode_depth_exr(&depth).unwrap()
+        );
+        let png = dir.path().join("d.png");
+        let written = write_depth_png(&png, &depth, 1000.0, &[]).unwrap();
+        let (bytes, clamps) = encode_depth_png(&depth, 1000.0).unwrap();
+        assert_eq!(std::fs::read(&png).unwrap(), bytes);
+        assert_eq!((written, clamps.too_far), (clamps, 1));
+        let (w, h, units) = read_depth_png_units_bytes(&bytes, &png).unwrap();
+        assert_eq!((w, h, units), (3, 2, vec![500, 0, 1250, 0, 2000, 65535]));
+    }
 
     fn one_line_naming(e: &Error, name: &str, what: &str) {
         let s = e.to_string();

@@ -183,19 +183,29 @@ pub fn write_exr(
     channels: &[(&str, &[f32])],
     inputs: &[&Path],
 ) -> Result<()> {
+    let bytes = encode_exr(width, height, channels).map_err(|e| match e {
+        Error::Shape(reason) => Error::file(path, reason),
+        other => other,
+    })?;
+    write_atomic(path, inputs, |w| {
+        std::io::Write::write_all(w, &bytes).map_err(WriteError::Io)
+    })
+}
+
+/// The EXR file [`write_exr`] writes, in memory (for a download in the browser, say).
+pub fn encode_exr(width: u32, height: u32, channels: &[(&str, &[f32])]) -> Result<Vec<u8>> {
     use exr::prelude::{
         AnyChannel, AnyChannels, Blocks, Compression, Encoding, FlatSamples, Image, Layer,
         LayerAttributes, LineOrder, SmallVec, WritableImage,
     };
     let n = width as usize * height as usize;
     if n == 0 {
-        return Err(Error::file(
-            path,
-            format!("refusing to write an empty image ({width}×{height})"),
-        ));
+        return Err(Error::Shape(format!(
+            "refusing to write an empty image ({width}×{height})"
+        )));
     }
     if channels.is_empty() {
-        return Err(Error::file(path, "no channels to write"));
+        return Err(Error::Shape("no channels to write".into()));
     }
     for (name, data) in channels {
         if data.len() != n {
@@ -220,13 +230,12 @@ pub fn write_exr(
         encoding,
         AnyChannels::sort(list),
     );
-    let image = Image::from_layer(layer);
-    write_atomic(path, inputs, |w| {
-        image
-            .write()
-            .to_buffered(w)
-            .map_err(|e| WriteError::Io(std::io::Error::other(e.to_string())))
-    })
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    Image::from_layer(layer)
+        .write()
+        .to_buffered(&mut bytes)
+        .map_err(|e| Error::Shape(format!("encoding an EXR image: {e}")))?;
+    Ok(bytes.into_inner())
 }
 
 #[cfg(test)]

@@ -15,8 +15,8 @@
 //! ```
 
 use crate::error::{Error, Result};
-use crate::io::depth::{read_depth_with, DepthMap, DepthReadOptions};
-use crate::io::image::{read_rgb, RgbImage};
+use crate::io::depth::{read_depth_bytes, read_depth_with, DepthMap, DepthReadOptions};
+use crate::io::image::{read_rgb, read_rgb_bytes, RgbImage};
 use std::path::Path;
 
 /// Reads the RGB image at `rgb` and the raw depth at `depth` (see [`read_rgb`] and
@@ -28,6 +28,27 @@ pub fn read_rgbd(
 ) -> Result<(RgbImage, DepthMap)> {
     let image = read_rgb(rgb)?;
     let raw = read_depth_with(depth, options)?;
+    same_size(image, raw, rgb, depth)
+}
+
+/// [`read_rgbd`] on files in memory (a browser's uploads); the origins name them in errors.
+pub fn read_rgbd_bytes(
+    (rgb, rgb_origin): (&[u8], &Path),
+    (depth, depth_origin): (&[u8], &Path),
+    options: &DepthReadOptions,
+) -> Result<(RgbImage, DepthMap)> {
+    let image = read_rgb_bytes(rgb, rgb_origin)?;
+    let raw = read_depth_bytes(depth, depth_origin, options)?;
+    same_size(image, raw, rgb_origin, depth_origin)
+}
+
+/// The pair, or an error naming the depth file and both sizes.
+fn same_size(
+    image: RgbImage,
+    raw: DepthMap,
+    rgb: &Path,
+    depth: &Path,
+) -> Result<(RgbImage, DepthMap)> {
     if image.size() != raw.size() {
         return Err(Error::file(
             depth,
@@ -61,5 +82,14 @@ mod tests {
             .to_string();
         assert!(e.contains("depth.exr: is 2x2 but the RGB image "), "{e}");
         assert!(e.ends_with("rgb.png is 3x2"), "{e}");
+        let bytes = |p: &Path| std::fs::read(p).unwrap();
+        let in_memory = read_rgbd_bytes(
+            (&bytes(&rgb), &rgb),
+            (&bytes(&depth), &depth),
+            &DepthReadOptions::default(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(in_memory, e);
     }
 }

@@ -157,6 +157,17 @@ pub fn depth_preview(
     completed: &DepthMap,
     range: Option<(f32, f32)>,
 ) -> Result<RgbImage> {
+    let (raw, completed, _) = depth_panels(raw, completed, range)?;
+    side_by_side(&[&raw, &completed])
+}
+
+/// The two panels of [`depth_preview`], apart (a web page shows them in two canvases), and the
+/// range in metres they were mapped over.
+pub fn depth_panels(
+    raw: &DepthMap,
+    completed: &DepthMap,
+    range: Option<(f32, f32)>,
+) -> Result<(RgbImage, RgbImage, (f32, f32))> {
     if raw.size() != completed.size() {
         return Err(Error::Shape(format!(
             "preview: raw depth is {}×{} but the completed depth is {}×{}",
@@ -178,7 +189,7 @@ pub fn depth_preview(
             [0, 0, 0],
         )
     };
-    side_by_side(&[&panel(raw), &panel(completed)])
+    Ok((panel(raw), panel(completed), (lo, hi)))
 }
 
 /// Writes [`depth_preview`] as a PNG, atomically, refusing to replace any of `inputs`.

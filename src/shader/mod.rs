@@ -3,10 +3,12 @@
 
 mod interface;
 mod preprocess;
+mod resources;
 mod sources;
 
 pub use interface::{KernelInterface, KernelVariant, Slot};
 pub use preprocess::preprocess;
+pub use resources::KernelResources;
 pub use sources::{shader_names, shader_source, snippet_source};
 
 use std::collections::BTreeMap;
