@@ -1,0 +1,23 @@
+//! Raw and completed depth as the page shows them: the library's preview colour map
+//! ([`dcirnet::io::preview::depth_panels`], Turbo over one shared range, no reading black), as
+//! RGBA bytes for a canvas's `ImageData`.
+
+use dcirnet::io::depth::DepthMap;
+use dcirnet::io::image::RgbImage;
+use dcirnet::io::preview::depth_panels;
+
+/// Raw and completed depth as RGBA images, and the range in metres both are mapped over.
+pub fn depth_pair(
+    raw: &DepthMap,
+    completed: &DepthMap,
+) -> dcirnet::Result<(Vec<u8>, Vec<u8>, (f32, f32))> {
+    let (r, c, range) = depth_panels(raw, completed, None)?;
+    Ok((rgba(&r), rgba(&c), range))
+}
+
+fn rgba(img: &RgbImage) -> Vec<u8> {
+    img.data
+        .chunks_exact(3)
+        .flat_map(|p| [p[0], p[1], p[2], 255])
+        .collect()
+}

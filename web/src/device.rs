@@ -1,0 +1,61 @@
+//! The page's WebGPU device: one adapter for the network and the point-cloud canvas, with
+//! every limit the adapter grants (a browser gives WebGPU's defaults unless asked for more, and
+//! the network's largest tensors at camera sizes pass them).
+
+use crate::point_cloud::PointCloudView;
+use dcirnet::{DepthCompleter, Error, GpuContext, Result};
+
+/// What the page says when the browser has no WebGPU.
+const NO_WEBGPU: &str = "This browser has no WebGPU: use a recent Chrome or Edge (or Firefox \
+     with WebGPU enabled), on a machine whose GPU driver it allows";
+
+/// Opens WebGPU on `canvas`: the network's context and the point-cloud view on one device.
+pub async fn open(canvas: web_sys::HtmlCanvasElement) -> Result<(GpuContext, PointCloudView)> {
+    if !wgpu::util::is_browser_webgpu_supported().await {
+        return Err(Error::NoAdapter(NO_WEBGPU.into()));
+    }
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = wgpu::Backends::BROWSER_WEBGPU;
+    let instance = wgpu::Instance::new(desc);
+    let size = (canvas.width().max(1), canvas.height().max(1));
+    let surface = instance
+        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
+        .map_err(|e| Error::NoAdapter(format!("{NO_WEBGPU} ({e})")))?;
+    let adapter = instance
+        .request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            compatible_surface: Some(&surface),
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| Error::NoAdapter(format!("{NO_WEBGPU} ({e})")))?;
+    let info = adapter.get_info();
+    let (device, queue) = adapter
+        .request_device(&wgpu::DeviceDescriptor {
+            label: Some("dcirnet"),
+            required_features: adapter.features() & GpuContext::optional_features(),
+            // All the adapter has: a larger frame's tensors fit bigger bindings, and a kernel
+            // that needs more than any of it is refused by name when the network is prepared.
+            required_limits: adapter.limits(),
+            ..Default::default()
+        })
+        .await
+        .map_err(|e| Error::DeviceRequest {
+            adapter: info.name.clone(),
+            reason: e.to_string(),
+        })?;
+    // A lost device (a driver reset, a watchdog) fails whatever runs next with a vaguer error:
+    // say why in the console, where the page's one sentence cannot.
+    device.set_device_lost_callback(|reason, message| {
+        web_sys::console::error_1(&format!("WebGPU device lost ({reason:?}): {message}").into());
+    });
+    device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
+        web_sys::console::error_1(&format!("WebGPU error: {e}").into());
+    }));
+    DepthCompleter::check_device(&device)?;
+    let view = PointCloudView::new(&device, surface, &adapter, size)?;
+    Ok((
+        GpuContext::from_device(device, queue, Some(info), None),
+        view,
+    ))
+}
