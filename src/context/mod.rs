@@ -93,6 +93,9 @@ pub struct GpuContext {
     /// The adapter, when the context created the device itself (for a second device that
     /// compiles kernels in parallel, [`GpuContext::compile_helper`]).
     adapter: Option<wgpu::Adapter>,
+    /// The instance, when the context created it: in a browser the device is lost once its
+    /// instance is collected.
+    instance: Option<wgpu::Instance>,
     profile: KernelProfile,
     pipelines: Arc<PipelineCache>,
 }
@@ -139,6 +142,7 @@ impl GpuContext {
             .unwrap_or_else(|| KernelProfile::for_adapter(&info));
         let mut ctx = Self::assemble(device, queue, Some(info), profile);
         ctx.adapter = Some(adapter);
+        ctx.instance = Some(instance);
         Ok(ctx)
     }
 
@@ -167,6 +171,7 @@ impl GpuContext {
             queue,
             adapter_info,
             adapter: None,
+            instance: None,
             profile,
             pipelines: Arc::new(PipelineCache::default()),
         }
@@ -181,6 +186,7 @@ impl GpuContext {
             profile,
         );
         ctx.adapter = self.adapter.clone();
+        ctx.instance = self.instance.clone();
         ctx
     }
 

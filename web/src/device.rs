@@ -1,4 +1,4 @@
-//! The page's WebGPU device: one adapter for the network and the point-cloud canvas, with
+//! The page's WebGPU device: one device for the network and the point-cloud view, with
 //! every limit the adapter grants (a browser gives WebGPU's defaults unless asked for more, and
 //! the network's largest tensors at camera sizes pass them).
 
@@ -9,22 +9,28 @@ use dcirnet::{DepthCompleter, Error, GpuContext, Result};
 const NO_WEBGPU: &str = "This browser has no WebGPU: use a recent Chrome or Edge (or Firefox \
      with WebGPU enabled), on a machine whose GPU driver it allows";
 
-/// Opens WebGPU on `canvas`: the network's context and the point-cloud view on one device.
-pub async fn open(canvas: web_sys::HtmlCanvasElement) -> Result<(GpuContext, PointCloudView)> {
+/// The page's WebGPU objects. The instance must outlive the device: when the browser collects
+/// it, Dawn loses the device ("A valid external Instance reference no longer exists").
+pub struct Gpu {
+    /// The network's context on the device.
+    pub ctx: GpuContext,
+    /// The point-cloud view, on the same device.
+    pub view: PointCloudView,
+    /// Kept alive, see above.
+    pub instance: wgpu::Instance,
+}
+
+/// Opens WebGPU: the network's context and a `view`-sized point-cloud view on one device.
+pub async fn open(view: (u32, u32)) -> Result<Gpu> {
     if !wgpu::util::is_browser_webgpu_supported().await {
         return Err(Error::NoAdapter(NO_WEBGPU.into()));
     }
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = wgpu::Backends::BROWSER_WEBGPU;
     let instance = wgpu::Instance::new(desc);
-    let size = (canvas.width().max(1), canvas.height().max(1));
-    let surface = instance
-        .create_surface(wgpu::SurfaceTarget::Canvas(canvas))
-        .map_err(|e| Error::NoAdapter(format!("{NO_WEBGPU} ({e})")))?;
     let adapter = instance
         .request_adapter(&wgpu::RequestAdapterOptions {
             power_preference: wgpu::PowerPreference::HighPerformance,
-            compatible_surface: Some(&surface),
             ..Default::default()
         })
         .await
@@ -53,9 +59,10 @@ pub async fn open(canvas: web_sys::HtmlCanvasElement) -> Result<(GpuContext, Poi
         web_sys::console::error_1(&format!("WebGPU error: {e}").into());
     }));
     DepthCompleter::check_device(&device)?;
-    let view = PointCloudView::new(&device, surface, &adapter, size)?;
-    Ok((
-        GpuContext::from_device(device, queue, Some(info), None),
+    let view = PointCloudView::new(&device, (view.0.max(1), view.1.max(1)));
+    Ok(Gpu {
+        ctx: GpuContext::from_device(device, queue, Some(info), None),
         view,
-    ))
+        instance,
+    })
 }

@@ -38,6 +38,8 @@ pub struct App {
 }
 
 struct State {
+    /// Outlives the device ([`device::Gpu`]).
+    _instance: wgpu::Instance,
     ctx: GpuContext,
     view: PointCloudView,
     net: Option<Rc<DcirNet>>,
@@ -118,14 +120,19 @@ impl RunReport {
     }
 }
 
-/// Opens WebGPU on `canvas` (the point-cloud view) and returns the page's handle. Fails with
-/// one sentence when the browser has no WebGPU or grants no adapter.
+/// Opens WebGPU with a point-cloud view of `width × height` pixels and returns the page's
+/// handle. Fails with one sentence when the browser has no WebGPU or grants no adapter.
 #[wasm_bindgen]
-pub async fn start(canvas: web_sys::HtmlCanvasElement) -> Result<App, JsError> {
+pub async fn start(width: u32, height: u32) -> Result<App, JsError> {
     console_error_panic_hook::set_once();
-    let (ctx, view) = device::open(canvas).await.map_err(js_error)?;
+    let device::Gpu {
+        ctx,
+        view,
+        instance,
+    } = device::open((width, height)).await.map_err(js_error)?;
     Ok(App {
         state: Rc::new(RefCell::new(State {
+            _instance: instance,
             ctx,
             view,
             net: None,
@@ -236,7 +243,6 @@ impl App {
         let mut state = self.state.borrow_mut();
         let State { ctx, view, .. } = &mut *state;
         view.set_points(ctx.device(), ctx.queue(), &points);
-        view.draw(ctx.device(), ctx.queue());
         let report = RunReport {
             width: raw.width,
             height: raw.height,
@@ -252,21 +258,27 @@ impl App {
         Ok(report)
     }
 
-    /// Turns the point-cloud view: `yaw` and `pitch` in radians about the cloud's centre,
-    /// `zoom` multiplies the distance (1: from where the camera stood).
-    pub fn orbit(&self, yaw: f32, pitch: f32, zoom: f32) {
-        let mut state = self.state.borrow_mut();
-        let State { ctx, view, .. } = &mut *state;
-        view.orbit(yaw, pitch, zoom);
-        view.draw(ctx.device(), ctx.queue());
+    /// Draws the point cloud turned by `yaw` and `pitch` (radians, about the cloud's centre)
+    /// with the distance times `zoom` (1: from where the camera stood), and resolves to its
+    /// pixels: RGBA8 rows for the page's canvas ([`App::view_width`] × [`App::view_height`]).
+    pub async fn draw_cloud(&self, yaw: f32, pitch: f32, zoom: f32) -> Result<Vec<u8>, JsError> {
+        let pending = {
+            let mut state = self.state.borrow_mut();
+            let State { ctx, view, .. } = &mut *state;
+            view.orbit(yaw, pitch, zoom);
+            view.draw(ctx.device(), ctx.queue())
+        };
+        pending.pixels().await.map_err(js_error)
     }
 
-    /// Matches the view to its canvas's size (call after a resize).
-    pub fn resize(&self, width: u32, height: u32) {
-        let mut state = self.state.borrow_mut();
-        let State { ctx, view, .. } = &mut *state;
-        view.resize(ctx.device(), width, height);
-        view.draw(ctx.device(), ctx.queue());
+    /// The point-cloud view's width in pixels.
+    pub fn view_width(&self) -> u32 {
+        self.state.borrow().view.size().0
+    }
+
+    /// The point-cloud view's height in pixels.
+    pub fn view_height(&self) -> u32 {
+        self.state.borrow().view.size().1
     }
 
     /// The last completed depth as a single-channel float32 OpenEXR file (channel `Y`, metres),

@@ -1,6 +1,8 @@
-//! The rotatable point cloud of the completed depth, drawn with wgpu on the page's canvas by
-//! the device that ran the network ([`crate::device`]): a point list (`point_cloud.wgsl`) with
-//! a depth buffer, orbited about the cloud's centre.
+//! The rotatable point cloud of the completed depth, drawn with wgpu by the device that ran
+//! the network ([`crate::device`]): a point list (`point_cloud.wgsl`) with a depth buffer,
+//! orbited about the cloud's centre. It is drawn into a texture and read back for the page's
+//! 2-D canvas, not onto a WebGPU canvas: headless Chromium, where the page is tested, does not
+//! composite WebGPU canvases, and a 640×480 read-back is under a few milliseconds on a GPU.
 
 use bytemuck::{Pod, Zeroable};
 use dcirnet::io::pointcloud::Point;
@@ -21,13 +23,13 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Vertical field of view of the view, radians.
 const FOV_Y: f32 = 0.9;
 
-/// The canvas, its pipeline and the cloud on the GPU.
+/// The view's target, its pipeline and the cloud on the GPU.
 pub struct PointCloudView {
-    surface: wgpu::Surface<'static>,
-    config: wgpu::SurfaceConfiguration,
+    size: (u32, u32),
     pipeline: wgpu::RenderPipeline,
     uniform: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
+    colour: wgpu::Texture,
     depth: wgpu::TextureView,
     points: Option<(wgpu::Buffer, u32)>,
     /// The cloud's centre and the camera's distance from it (metres).
@@ -37,20 +39,12 @@ pub struct PointCloudView {
     orbit: (f32, f32, f32),
 }
 
+/// The view's pixels: RGBA8, as a canvas's `ImageData` wants them.
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+
 impl PointCloudView {
-    /// The view on `surface`, `(width, height)` pixels, configured for `adapter`.
-    pub fn new(
-        device: &wgpu::Device,
-        surface: wgpu::Surface<'static>,
-        adapter: &wgpu::Adapter,
-        (width, height): (u32, u32),
-    ) -> Result<Self> {
-        let config = surface
-            .get_default_config(adapter, width, height)
-            .ok_or_else(|| {
-                Error::MissingCapability("the canvas cannot be drawn on by this adapter".into())
-            })?;
-        surface.configure(device, &config);
+    /// A view of `(width, height)` pixels.
+    pub fn new(device: &wgpu::Device, (width, height): (u32, u32)) -> Self {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("dcirnet-web/point-cloud"),
             source: wgpu::ShaderSource::Wgsl(include_str!("point_cloud.wgsl").into()),
@@ -104,7 +98,7 @@ impl PointCloudView {
                 module: &module,
                 entry_point: Some("fs"),
                 compilation_options: Default::default(),
-                targets: &[Some(config.format.into())],
+                targets: &[Some(COLOUR_FORMAT.into())],
             }),
             primitive: wgpu::PrimitiveState {
                 topology: wgpu::PrimitiveTopology::PointList,
@@ -121,19 +115,24 @@ impl PointCloudView {
             multiview_mask: None,
             cache: None,
         });
-        let depth = depth_view(device, &config);
-        Ok(PointCloudView {
-            surface,
-            config,
+        let (colour, depth) = targets(device, (width, height));
+        PointCloudView {
+            size: (width, height),
             pipeline,
             uniform,
             bind_group,
+            colour,
             depth,
             points: None,
             centre: Vec3::Z,
             distance: 1.0,
             orbit: (0.0, 0.0, 1.0),
-        })
+        }
+    }
+
+    /// Width and height in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        self.size
     }
 
     /// Replaces the cloud; the view starts where the camera stood, looking at its centre.
@@ -172,31 +171,24 @@ impl PointCloudView {
         self.orbit = (yaw, pitch, zoom.clamp(0.05, 20.0));
     }
 
-    /// Matches the canvas's new size.
-    pub fn resize(&mut self, device: &wgpu::Device, width: u32, height: u32) {
-        if width == 0 || height == 0 {
-            return;
-        }
-        self.config.width = width;
-        self.config.height = height;
-        self.surface.configure(device, &self.config);
-        self.depth = depth_view(device, &self.config);
-    }
-
-    /// Draws the cloud (or an empty view) on the canvas.
-    pub fn draw(&self, device: &wgpu::Device, queue: &wgpu::Queue) {
-        let frame = match self.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(t)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
-            // Lost, outdated or occluded: the next draw (a resize, a turn) tries again.
-            _ => return,
-        };
+    /// Draws the cloud (or an empty view) and copies it for reading back
+    /// ([`PendingView::pixels`]); nothing of `self` is borrowed while the copy is awaited.
+    pub fn draw(&self, device: &wgpu::Device, queue: &wgpu::Queue) -> PendingView {
+        let (width, height) = self.size;
         queue.write_buffer(
             &self.uniform,
             0,
             bytemuck::cast_slice(&self.view_proj().to_cols_array()),
         );
-        let target = frame.texture.create_view(&Default::default());
+        let target = self.colour.create_view(&Default::default());
+        let row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("dcirnet-web/view-readback"),
+            size: u64::from(row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let mut encoder = device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -234,8 +226,28 @@ impl PointCloudView {
                 pass.draw(0..*count, 0..1);
             }
         }
+        encoder.copy_texture_to_buffer(
+            self.colour.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(height),
+                },
+            },
+            wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+        );
         queue.submit([encoder.finish()]);
-        queue.present(frame);
+        PendingView {
+            readback,
+            row,
+            size: self.size,
+        }
     }
 
     /// Camera frame (y down, z forward) to clip space for the current orbit: the eye starts at
@@ -246,28 +258,82 @@ impl PointCloudView {
         let back = turn * (-Vec3::Z * self.distance * zoom);
         let eye = self.centre + back;
         let up = turn * -Vec3::Y;
-        let aspect = self.config.width as f32 / self.config.height.max(1) as f32;
+        let aspect = self.size.0 as f32 / self.size.1.max(1) as f32;
         let near = (self.distance * zoom * 0.01).max(1e-3);
         // WebGPU's clip space: z in [0, 1], y up.
         perspective(FOV_Y, aspect, near, near * 1e4) * look_at_mat4(eye, self.centre, up)
     }
 }
 
-fn depth_view(device: &wgpu::Device, config: &wgpu::SurfaceConfiguration) -> wgpu::TextureView {
-    device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: Some("dcirnet-web/depth"),
+/// A drawn view on its way back from the GPU.
+pub struct PendingView {
+    readback: wgpu::Buffer,
+    /// Bytes per row in `readback` (padded to the copy alignment).
+    row: u32,
+    size: (u32, u32),
+}
+
+impl PendingView {
+    /// The view's pixels: RGBA8 rows, `width·height·4` bytes.
+    pub async fn pixels(self) -> Result<Vec<u8>> {
+        let (signal, mapped) = futures_channel::oneshot::channel();
+        self.readback
+            .slice(..)
+            .map_async(wgpu::MapMode::Read, move |r| {
+                let _ = signal.send(r);
+            });
+        let lost = |reason: String| Error::Gpu {
+            action: "reading back the point-cloud view".into(),
+            reason,
+        };
+        mapped
+            .await
+            .map_err(|_| lost("the device was lost".into()))?
+            .map_err(|e| lost(e.to_string()))?;
+        let (width, height) = self.size;
+        let view = self
+            .readback
+            .slice(..)
+            .get_mapped_range()
+            .map_err(|e| lost(e.to_string()))?;
+        let mut pixels = Vec::with_capacity((width * height * 4) as usize);
+        for r in view.chunks_exact(self.row as usize) {
+            pixels.extend_from_slice(&r[..(width * 4) as usize]);
+        }
+        Ok(pixels)
+    }
+}
+
+/// The colour and depth targets of a `size` view.
+fn targets(
+    device: &wgpu::Device,
+    (width, height): (u32, u32),
+) -> (wgpu::Texture, wgpu::TextureView) {
+    let texture = |label, format, usage| {
+        device.create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
             size: wgpu::Extent3d {
-                width: config.width,
-                height: config.height,
+                width,
+                height,
                 depth_or_array_layers: 1,
             },
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            format,
+            usage,
             view_formats: &[],
         })
-        .create_view(&Default::default())
+    };
+    let colour = texture(
+        "dcirnet-web/view",
+        COLOUR_FORMAT,
+        wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+    );
+    let depth = texture(
+        "dcirnet-web/view-depth",
+        DEPTH_FORMAT,
+        wgpu::TextureUsages::RENDER_ATTACHMENT,
+    );
+    (colour, depth.create_view(&Default::default()))
 }

@@ -104,6 +104,8 @@ async function complete(frame) {
     $("notes").textContent = report.notes;
     $("results").hidden = false;
     frameScale = frame.scale;
+    cloud.reset();
+    await cloud.draw();
     const depth = report.depth;
     Object.assign(test, {
       width, height, frame_ms: report.frame_ms, prepare_ms: report.prepare_ms, profile: app.profile(),
@@ -148,22 +150,45 @@ function download(bytes, name, type) {
   setTimeout(() => URL.revokeObjectURL(link.href), 1000);
 }
 
+// The point-cloud view: wgpu draws it (on the network's device) and the page paints the
+// pixels on a 2-D canvas; at most one draw is in flight, the latest turn wins.
+const cloud = {
+  yaw: 0, pitch: 0, zoom: 1, drawing: false, again: false,
+  reset() { this.yaw = 0; this.pitch = 0; this.zoom = 1; },
+  async draw() {
+    if (!app) return;
+    if (this.drawing) { this.again = true; return; }
+    this.drawing = true;
+    try {
+      do {
+        this.again = false;
+        const pixels = await app.draw_cloud(this.yaw, this.pitch, this.zoom);
+        paint($("cloud"), pixels, app.view_width(), app.view_height());
+      } while (this.again);
+    } catch (e) {
+      fail(e);
+    } finally {
+      this.drawing = false;
+    }
+  },
+};
+
 function orbitControls(canvas) {
-  let yaw = 0, pitch = 0, zoom = 1, drag = null;
+  let drag = null;
   canvas.addEventListener("pointerdown", (e) => { drag = { x: e.clientX, y: e.clientY }; canvas.setPointerCapture(e.pointerId); });
   canvas.addEventListener("pointerup", () => { drag = null; });
   canvas.addEventListener("pointermove", (e) => {
-    if (!drag || !app) return;
-    yaw += (e.clientX - drag.x) * 0.01;
-    pitch += (e.clientY - drag.y) * 0.01;
+    if (!drag || busy) return;
+    cloud.yaw += (e.clientX - drag.x) * 0.01;
+    cloud.pitch = Math.max(-1.5, Math.min(1.5, cloud.pitch + (e.clientY - drag.y) * 0.01));
     drag = { x: e.clientX, y: e.clientY };
-    app.orbit(yaw, pitch, zoom);
+    cloud.draw();
   });
   canvas.addEventListener("wheel", (e) => {
-    if (!app) return;
+    if (busy) return;
     e.preventDefault();
-    zoom *= Math.exp(e.deltaY * 0.001);
-    app.orbit(yaw, pitch, zoom);
+    cloud.zoom = Math.max(0.05, Math.min(20, cloud.zoom * Math.exp(e.deltaY * 0.001)));
+    cloud.draw();
   }, { passive: false });
 }
 
@@ -172,9 +197,13 @@ async function main() {
     status("loading the WebAssembly module");
     await init();
     status("opening WebGPU");
-    app = await start($("cloud"));
+    app = await start($("cloud").width, $("cloud").height);
     if (params.get("profile")) app.set_profile(params.get("profile"));
-    $("adapter").textContent = `GPU: ${app.adapter()}, ${app.profile()} kernel profile`;
+    // wgpu's adapter info is mostly empty on the web; the browser's own says more.
+    const info = (await navigator.gpu.requestAdapter())?.info;
+    const named = info ? [info.vendor, info.architecture, info.description].filter(Boolean).join(", ") : "";
+    $("adapter").textContent = `GPU: ${named || app.adapter()} (WebGPU), ${app.profile()} kernel profile.`;
+    test.adapter = $("adapter").textContent;
     status("ready: run the bundled sample or choose a frame");
     test.state = "ready";
     setBusy(false);
@@ -183,6 +212,7 @@ async function main() {
     return;
   }
   orbitControls($("cloud"));
+  await cloud.draw();
   $("sample").addEventListener("click", async () => {
     try { await complete(await sampleFrame()); } catch (e) { fail(e); }
   });
