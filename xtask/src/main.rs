@@ -38,6 +38,10 @@
 //! - `load [--clients C] [--requests R] [--url http://IP:PORT [--pid PID]] [--bin DCIRNET]
 //!   [--rgb F --depth F] [--max-seconds S] [--server-timeout S] [--cli-copies N | --no-cli]`: a load test of `dcirnet serve` (every
 //!   reply checked), next to the command line's batch mode on the same frames.
+//! - `web-build`: the browser page (`web/`, issue #17) built with wasm-bindgen and staged as a
+//!   static site in `TARGET/web/site/`; `web-serve [--port 8080]` serves it on 127.0.0.1.
+//! - `web-test [--rgb F --depth F [--depth-scale S]] [--tolerance T] [--timeout-s N]`: the page
+//!   in headless Chromium on WebGPU, its depth against `dcirnet complete`'s on the same frame.
 
 mod bench_backbone;
 mod bench_conv;
@@ -45,6 +49,8 @@ mod bench_gemm;
 mod bench_heads;
 mod bench_lanes;
 mod bench_model;
+mod cdp;
+mod chromium;
 mod fuzz;
 mod gpu_check;
 mod interop;
@@ -52,7 +58,11 @@ mod jit;
 mod load;
 mod parity;
 mod pipelines;
+mod static_server;
 mod synth;
+mod web_build;
+mod web_depth;
+mod web_test;
 
 use dcirnet::model::WeightStore;
 use rand::{Rng, SeedableRng};
@@ -74,6 +84,9 @@ fn main() {
         Some("load") => load::run(&args[1..]),
         Some("fuzz") => fuzz::run(&args[1..]),
         Some("gpu-check") => gpu_check::run(&args[1..]),
+        Some("web-build") => web_build::run_build(&args[1..]),
+        Some("web-serve") => web_build::run_serve(&args[1..]),
+        Some("web-test") => web_test::run(&args[1..]),
         Some("bench") => match args.get(1).map(String::as_str) {
             Some("gemm") => bench_gemm::run(&args[2..]),
             Some("backbone") => bench_backbone::run(&args[2..]),
@@ -90,7 +103,8 @@ fn main() {
             "usage: cargo xtask bench gemm|backbone|conv|heads|model [...] | cargo xtask parity [...] | cargo xtask interop \
              | cargo xtask pipelines [...] | cargo xtask jit KEY... \
              | cargo xtask synth --out DIR [...] | cargo xtask synth --sample DIR \
-             | cargo xtask load [--clients C] [--requests R] [...] | cargo xtask fuzz LOADER|all [--seconds N] | cargo xtask gpu-check [--dry-run] [...]"
+             | cargo xtask load [--clients C] [--requests R] [...] | cargo xtask fuzz LOADER|all [--seconds N] | cargo xtask gpu-check [--dry-run] [...] \
+             | cargo xtask web-build | cargo xtask web-serve [--port P] | cargo xtask web-test [...]"
                 .to_string(),
         ),
     };
