@@ -41,7 +41,7 @@ pub fn base64_decode(s: &str) -> Result<Vec<u8>, String> {
 
 /// `bytes` as little-endian float32 values; errors unless the length is a multiple of 4.
 pub fn f32_le(bytes: &[u8]) -> Result<Vec<f32>, String> {
-    if bytes.len() % 4 != 0 {
+    if !bytes.len().is_multiple_of(4) {
         return Err(format!(
             "{} bytes is not a whole number of float32",
             bytes.len()
