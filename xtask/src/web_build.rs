@@ -28,11 +28,13 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
-/// Cargo's target folder: `$CARGO_TARGET_DIR` (relative to the repository root if relative) or
-/// `target/`.
+/// Cargo's target folder: `$CARGO_TARGET_DIR` (relative to the current folder, as cargo takes
+/// it) or the repository's `target/`.
 pub fn target_dir() -> PathBuf {
     match std::env::var_os("CARGO_TARGET_DIR") {
-        Some(d) if !d.is_empty() => root().join(d),
+        Some(d) if !d.is_empty() => {
+            std::path::absolute(d).unwrap_or_else(|_| root().join("target"))
+        }
         _ => root().join("target"),
     }
 }

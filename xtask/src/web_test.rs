@@ -124,6 +124,10 @@ fn query_escape(s: &str) -> String {
         .collect()
 }
 
+fn absolute(p: &Path) -> Result<PathBuf, String> {
+    std::path::absolute(p).map_err(|e| format!("web-test: {}: {e}", p.display()))
+}
+
 fn elapsed(start: Instant) -> String {
     format!("{:.1} s", start.elapsed().as_secs_f64())
 }
@@ -133,7 +137,8 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     let start = Instant::now();
     let root = root();
     let (rgb, depth) = match &opts.frame {
-        Some((r, d)) => (r.clone(), d.clone()),
+        // Absolute: the native command line runs in the repository root.
+        Some((r, d)) => (absolute(r)?, absolute(d)?),
         None => (
             root.join("assets/sample/rgb.png"),
             root.join("assets/sample/depth.png"),
