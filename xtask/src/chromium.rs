@@ -1,14 +1,14 @@
 //! Headless Chromium with WebGPU for `cargo xtask web-test`: Debian's `chromium` package
 //! (installed with apt-get when `/usr/bin/chromium` is absent; no other browser download), run
 //! with [`FLAGS`] and a fresh profile, its DevTools port read from the profile's
-//! `DevToolsActivePort`. Dropping the [`Chromium`] ends its whole process group and removes the
-//! profile.
+//! `DevToolsActivePort`. Dropping the [`Chromium`] ends it (`SIGTERM`: the browser takes its
+//! renderer and GPU processes down; `SIGKILL` after 5 s) and removes the profile. It stays in
+//! xtask's process group, so a Ctrl-C reaches it too.
 //!
 //! On a machine without a GPU, `--enable-unsafe-webgpu` alone gives WebGPU on SwiftShader
 //! (adapter `google` / `swiftshader`, a fallback adapter); without it `requestAdapter()` returns
 //! null under Linux.
 
-use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -81,8 +81,6 @@ impl Chromium {
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(err)
-            // Its own process group, so that the drop ends the renderer and GPU processes too.
-            .process_group(0)
             .spawn()
             .map_err(|e| format!("{CHROMIUM}: cannot start: {e}"))?;
         let mut browser = Chromium {
@@ -121,13 +119,18 @@ impl Chromium {
 
 impl Drop for Chromium {
     fn drop(&mut self) {
-        // The whole group: the browser (a shell wrapper's exec), its zygote, renderer and GPU
-        // process.
-        let group = format!("-{}", self.child.id());
+        // /usr/bin/chromium execs the browser, so the child is the browser itself.
         let _ = Command::new("kill")
-            .args(["-KILL", "--", &group])
+            .args(["-TERM", &self.child.id().to_string()])
             .stderr(Stdio::null())
             .status();
+        let start = Instant::now();
+        while start.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
         let _ = std::fs::remove_dir_all(&self.profile);

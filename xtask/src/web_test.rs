@@ -191,7 +191,12 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     let mut cdp = Cdp::connect(&browser.ws_url)?;
     let page = Page::open(&mut cdp)?;
     let t = Duration::from_secs(30);
-    for domain in ["Runtime.enable", "Log.enable", "Page.enable"] {
+    for domain in [
+        "Runtime.enable",
+        "Log.enable",
+        "Page.enable",
+        "Inspector.enable",
+    ] {
         page.call(&mut cdp, domain, json!({}), t)?;
     }
     println!("web-test: chromium {} on {url}", chromium_version());
@@ -207,10 +212,10 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     let (mut last_message, mut state) = (None::<String>, String::new());
     loop {
         cdp.pump(Duration::from_secs(1))?;
-        print_events(&mut cdp);
+        print_events(&mut cdp)?;
         let left = deadline.saturating_duration_since(Instant::now());
         let s = page.eval(&mut cdp, status_expr, left.max(Duration::from_secs(5)))?;
-        print_events(&mut cdp);
+        print_events(&mut cdp)?;
         if !s.is_null() {
             state = s["state"].as_str().unwrap_or("").to_string();
             let message = s["message"].as_str().unwrap_or("").to_string();
@@ -232,7 +237,7 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         Ok(()) => println!("web-test: screenshot {}", shot.display()),
         Err(e) => eprintln!("web-test: no screenshot: {e}"),
     }
-    print_events(&mut cdp);
+    print_events(&mut cdp)?;
     match state.as_str() {
         "done" => {}
         "error" => {
@@ -260,7 +265,7 @@ fn check(opts: &Options) -> Result<Agreement, String> {
          frame_ms: t.frame_ms, depth_b64: t.depth_b64}; })()",
         Duration::from_secs(120),
     )?;
-    print_events(&mut cdp);
+    print_events(&mut cdp)?;
     drop(cdp);
     drop(browser);
     drop(server);
@@ -297,12 +302,20 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     agreement(&values, &native.metres, opts.tolerance)
 }
 
-/// Prints and clears the console and log events (`[page] ...` on stderr).
-fn print_events(cdp: &mut Cdp) {
+/// Prints and clears the console and log events (`[page] ...` on stderr); errors when the
+/// page's renderer crashed.
+fn print_events(cdp: &mut Cdp) -> Result<(), String> {
+    let mut crashed = false;
     for (method, params, _) in cdp.events.drain(..) {
         if let Some(line) = event_line(&method, &params) {
             eprintln!("[page] {line}");
         }
+        crashed |= method == "Inspector.targetCrashed";
+    }
+    if crashed {
+        Err("web-test: the page's renderer crashed (Inspector.targetCrashed)".into())
+    } else {
+        Ok(())
     }
 }
 
