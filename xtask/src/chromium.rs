@@ -29,6 +29,8 @@ pub const FLAGS: &[&str] = &[
     "--disable-background-timer-throttling",
     "--disable-backgrounding-occluded-windows",
     "--disable-renderer-backgrounding",
+    // The GPU process's messages and the page's console in the log too.
+    "--enable-logging=stderr",
 ];
 
 /// Installs Debian's chromium unless it is there.

@@ -238,11 +238,12 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         Err(e) => eprintln!("web-test: no screenshot: {e}"),
     }
     print_events(&mut cdp)?;
+    let crashes = gpu_process_crashes(&out.join("chromium.log"));
     match state.as_str() {
         "done" => {}
         "error" => {
             return Err(format!(
-                "web-test: the page failed after {}: {}",
+                "web-test: the page failed after {}: {}{crashes}",
                 elapsed(page_start),
                 last_message.unwrap_or_default()
             ))
@@ -250,7 +251,7 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         _ => {
             return Err(format!(
                 "web-test: the page was not done after {} s (state {:?}, message {:?}; \
-                 window.dcirnetTest {})",
+                 window.dcirnetTest {}){crashes}",
                 opts.timeout.as_secs(),
                 state,
                 last_message.unwrap_or_default(),
@@ -317,6 +318,25 @@ fn print_events(cdp: &mut Cdp) -> Result<(), String> {
     } else {
         Ok(())
     }
+}
+
+/// The GPU process's deaths that chromium logged (a lost WebGPU device's usual cause: an exit
+/// code of 5 or 9 has been memory running out), as lines to append to an error; empty if none.
+fn gpu_process_crashes(log: &Path) -> String {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let lines: Vec<&str> = text
+        .lines()
+        .filter(|l| l.contains("GPU process exited unexpectedly"))
+        .collect();
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "\nchromium's log ({}):\n{}\n(exit code 9: killed, by the kernel's OOM killer if dmesg says so; \
+         5: a trap, as on an allocation failure)",
+        log.display(),
+        lines.join("\n")
+    )
 }
 
 fn screenshot(cdp: &mut Cdp, page: &Page, path: &Path) -> Result<(), String> {
