@@ -6,13 +6,24 @@ use dcirnet::io::depth::DepthMap;
 use dcirnet::io::image::RgbImage;
 use dcirnet::io::preview::depth_panels;
 
-/// Raw and completed depth as RGBA images, and the range in metres both are mapped over.
-pub fn depth_pair(
-    raw: &DepthMap,
-    completed: &DepthMap,
-) -> dcirnet::Result<(Vec<u8>, Vec<u8>, (f32, f32))> {
+/// The two panels as a canvas shows them.
+pub struct DepthPair {
+    /// Raw depth, RGBA8.
+    pub raw: Vec<u8>,
+    /// Completed depth, RGBA8.
+    pub completed: Vec<u8>,
+    /// The range in metres both are mapped over.
+    pub range: (f32, f32),
+}
+
+/// Raw and completed depth as RGBA images over one range.
+pub fn depth_pair(raw: &DepthMap, completed: &DepthMap) -> dcirnet::Result<DepthPair> {
     let (r, c, range) = depth_panels(raw, completed, None)?;
-    Ok((rgba(&r), rgba(&c), range))
+    Ok(DepthPair {
+        raw: rgba(&r),
+        completed: rgba(&c),
+        range,
+    })
 }
 
 fn rgba(img: &RgbImage) -> Vec<u8> {

@@ -3,7 +3,7 @@
 //! the network's largest tensors at camera sizes pass them).
 
 use crate::point_cloud::PointCloudView;
-use dcirnet::{DepthCompleter, Error, GpuContext, Result};
+use dcirnet::{DepthCompleter, Error, GpuContext, KernelProfile, Result};
 
 /// What the page says when the browser has no WebGPU.
 const NO_WEBGPU: &str = "This browser has no WebGPU: use a recent Chrome or Edge (or Firefox \
@@ -61,7 +61,10 @@ pub async fn open(view: (u32, u32)) -> Result<Gpu> {
     DepthCompleter::check_device(&device)?;
     let view = PointCloudView::new(&device, (view.0.max(1), view.1.max(1)));
     Ok(Gpu {
-        ctx: GpuContext::from_device(device, queue, Some(info), None),
+        // The GPU profile, on CPU adapters too: the CPU profile's unrolled GEMM bodies, tuned for
+        // lavapipe, made SwiftShader's GPU process grow past 12 GB while compiling them (page
+        // `?profile=cpu` forces them).
+        ctx: GpuContext::from_device(device, queue, Some(info), Some(KernelProfile::Gpu)),
         view,
         instance,
     })

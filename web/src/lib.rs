@@ -237,8 +237,7 @@ impl App {
         let completed = DepthMap::new(raw.width, raw.height, out.depth).map_err(js_error)?;
         let notes: Vec<String> = out.warnings.iter().map(|w| format!("{w}.")).collect();
 
-        let (raw_rgba, completed_rgba, range) =
-            colour::depth_pair(&raw, &completed).map_err(js_error)?;
+        let panels = colour::depth_pair(&raw, &completed).map_err(js_error)?;
         let points = back_project(&completed, &intrinsics, Some(&image)).map_err(js_error)?;
         let mut state = self.state.borrow_mut();
         let State { ctx, view, .. } = &mut *state;
@@ -249,9 +248,9 @@ impl App {
             frame_ms,
             prepare_ms,
             depth: completed.metres.clone(),
-            raw_rgba,
-            completed_rgba,
-            range,
+            raw_rgba: panels.raw,
+            completed_rgba: panels.completed,
+            range: panels.range,
             notes: notes.join("\n"),
         };
         state.last = Some(completed);

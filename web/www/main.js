@@ -153,8 +153,9 @@ function download(bytes, name, type) {
 // The point-cloud view: wgpu draws it (on the network's device) and the page paints the
 // pixels on a 2-D canvas; at most one draw is in flight, the latest turn wins.
 const cloud = {
-  yaw: 0, pitch: 0, zoom: 1, drawing: false, again: false,
-  reset() { this.yaw = 0; this.pitch = 0; this.zoom = 1; },
+  yaw: 0.45, pitch: -0.25, zoom: 1, drawing: false, again: false,
+  // A quarter-turn's worth off the camera's own view, so that depth shows at once.
+  reset() { this.yaw = 0.45; this.pitch = -0.25; this.zoom = 1; },
   async draw() {
     if (!app) return;
     if (this.drawing) { this.again = true; return; }

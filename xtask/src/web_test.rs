@@ -1,5 +1,5 @@
-//! `cargo xtask web-test [--rgb FILE --depth FILE [--depth-scale S]] [--tolerance T]
-//! [--timeout-s N]`: the web page (issue #17) run in headless Chromium on WebGPU, its completed
+//! `cargo xtask web-test [--rgb FILE --depth FILE [--depth-scale S]] [--profile P]
+//! [--tolerance T] [--timeout-s N]`: the web page (issue #17) run in headless Chromium on WebGPU, its completed
 //! depth checked against the native command line's on the same frame and weights.
 //!
 //! 1. web-build ([`crate::web_build`]); the frame (the bundled sample by default, else copies of
@@ -17,7 +17,7 @@
 //! 5. `depth_b64` (float32 metres, little-endian, row-major) against the native EXR: same size,
 //!    max and mean `|browser − native|`, non-finite counts ([`crate::web_depth`]). The
 //!    agreement line is printed last; exit 1 when the max exceeds `--tolerance` (default
-//!    1e-3 m) or a pixel is finite in one map only, 2 on any other failure.
+//!    1e-4 m: float rounding only, the bound the golden tests hold) or a pixel is finite in one map only, 2 on any other failure.
 //!
 //! The browser and the server are ended on every way out (their guards' drops).
 
@@ -32,7 +32,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const USAGE: &str = "usage: cargo xtask web-test [--rgb FILE --depth FILE [--depth-scale S]] \
-[--tolerance T] [--timeout-s N]
+[--profile cpu|gpu] [--tolerance T] [--timeout-s N]
 
 Builds the web page (web-build), runs it in headless Chromium (Debian's chromium, WebGPU on \
 SwiftShader without a GPU) on the bundled sample or the given frame, and compares its completed \
@@ -40,7 +40,9 @@ depth with `dcirnet complete` on the same frame and weights.
 
   --rgb FILE, --depth FILE  another frame (both; default: assets/sample)
   --depth-scale S           units per metre of a 16-bit PNG depth (default 1000)
-  --tolerance T             max |browser - native| allowed, metres (default 1e-3)
+  --profile cpu|gpu         the page's kernel profile (default: the page's, gpu)
+  --tolerance T             max |browser - native| allowed, metres (default 1e-4: float
+                            rounding only; the kernels and the reduction order differ)
   --timeout-s N             how long the page may take (default 1200)
 
 The agreement line is printed last; exit 1 on a mismatch, 2 on any other failure.";
@@ -50,6 +52,7 @@ struct Options {
     scale: f64,
     tolerance: f64,
     timeout: Duration,
+    profile: Option<String>,
 }
 
 fn options(args: &[String]) -> Result<Options, String> {
@@ -59,6 +62,7 @@ fn options(args: &[String]) -> Result<Options, String> {
         "--depth-scale",
         "--tolerance",
         "--timeout-s",
+        "--profile",
     ];
     let mut i = 0;
     while i < args.len() {
@@ -92,8 +96,13 @@ fn options(args: &[String]) -> Result<Options, String> {
     Ok(Options {
         frame,
         scale: number("--depth-scale", 1000.0)?,
-        tolerance: number("--tolerance", 1e-3)?,
+        tolerance: number("--tolerance", dcirnet::testing::golden::TOLERANCE)?,
         timeout: Duration::from_secs_f64(number("--timeout-s", 1200.0)?),
+        profile: match crate::flag(args, "--profile") {
+            None => None,
+            Some(p) if p == "cpu" || p == "gpu" => Some(p.to_string()),
+            Some(p) => return Err(format!("web-test: --profile is cpu or gpu, not {p:?}")),
+        },
     })
 }
 
@@ -178,7 +187,7 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     chromium::ensure_installed()?;
     let server = StaticServer::start(&site, 0)?;
     let base = server.url();
-    let url = match &inputs {
+    let mut url = match &inputs {
         None => format!("{base}/index.html?autorun=1"),
         Some((r, d)) => format!(
             "{base}/index.html?autorun=1&rgb={}&depth={}&scale={}",
@@ -187,6 +196,9 @@ fn check(opts: &Options) -> Result<Agreement, String> {
             opts.scale
         ),
     };
+    if let Some(p) = &opts.profile {
+        url.push_str(&format!("&profile={p}"));
+    }
     let browser = Chromium::launch(&out.join("chromium-profile"), &out.join("chromium.log"))?;
     let mut cdp = Cdp::connect(&browser.ws_url)?;
     let page = Page::open(&mut cdp)?;
@@ -340,14 +352,32 @@ fn gpu_process_crashes(log: &Path) -> String {
 }
 
 fn screenshot(cdp: &mut Cdp, page: &Page, path: &Path) -> Result<(), String> {
+    // The whole page: the point cloud is below the fold of the window.
+    let clip = full_page(cdp, page)?;
     let r = page.call(
         cdp,
         "Page.captureScreenshot",
-        json!({"format": "png"}),
+        json!({"format": "png", "captureBeyondViewport": true, "clip": clip}),
         Duration::from_secs(120),
     )?;
     let png = base64_decode(r["data"].as_str().ok_or("no data")?)?;
     std::fs::write(path, png).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// The page's whole layout as a screenshot clip.
+fn full_page(cdp: &mut Cdp, page: &Page) -> Result<Value, String> {
+    let m = page.call(
+        cdp,
+        "Page.getLayoutMetrics",
+        json!({}),
+        Duration::from_secs(30),
+    )?;
+    let size = &m["cssContentSize"];
+    let (w, h) = (size["width"].as_f64(), size["height"].as_f64());
+    let (Some(w), Some(h)) = (w, h) else {
+        return Err(format!("Page.getLayoutMetrics: no content size in {m}"));
+    };
+    Ok(json!({"x": 0, "y": 0, "width": w, "height": h, "scale": 1}))
 }
 
 fn chromium_version() -> String {
