@@ -1,10 +1,10 @@
 //! dcirnet in the browser: the WebAssembly side of the page in `web/www/` (README "In the
 //! browser"). The page hands it the bytes of an RGB image, a raw depth map and the weights;
 //! it runs DCIRNet through WebGPU on the visitor's GPU with the library's own kernels
-//! ([`dcirnet::DepthCompleter::complete_async`]), colour-maps raw and completed depth, draws the
-//! completed point cloud on a canvas with the same device ([`point_cloud`]) and encodes the
-//! completed depth for download. Built for `wasm32-unknown-unknown` only; natively this crate
-//! is empty.
+//! (`dcirnet::DepthCompleter::complete_async`), colour-maps raw and completed depth, draws the
+//! completed point cloud with the same device (`point_cloud.rs`) and encodes the completed
+//! depth for download. Built for `wasm32-unknown-unknown` only; natively this crate is empty
+//! (so these docs name items in code, not as links: natively there are none).
 #![cfg(target_arch = "wasm32")]
 
 mod colour;

@@ -19,7 +19,6 @@ function fail(error) {
   let text = error && error.message ? error.message : String(error);
   text = text.replace(/\s+/g, " ").trim();
   if (!/[.!?]$/.test(text)) text += ".";
-  text = text.charAt(0).toUpperCase() + text.slice(1);
   $("error").textContent = text;
   $("error").hidden = false;
   $("status").textContent = "";
