@@ -123,20 +123,7 @@ impl GpuContext {
         let instance = wgpu::Instance::new(desc);
         let adapter = choose_adapter(&instance, backends, options.adapter_name.as_deref()).await?;
         let info = adapter.get_info();
-        let features = adapter.features() & Self::optional_features();
-        let limits = adapter.limits();
-        let (device, queue) = adapter
-            .request_device(&wgpu::DeviceDescriptor {
-                label: Some("dcirnet"),
-                required_features: features,
-                required_limits: limits,
-                ..Default::default()
-            })
-            .await
-            .map_err(|e| Error::DeviceRequest {
-                adapter: info.name.clone(),
-                reason: e.to_string(),
-            })?;
+        let (device, queue) = Self::request_device(&adapter).await?;
         let profile = options
             .profile
             .unwrap_or_else(|| KernelProfile::for_adapter(&info));
@@ -221,6 +208,24 @@ impl GpuContext {
             ..Default::default()
         }))
         .ok()
+    }
+
+    /// The device dcirnet asks `adapter` for: the [optional features](Self::optional_features)
+    /// it has and every limit it has (a larger frame's tensors fit larger bindings; a kernel
+    /// that needs more than the device grants is refused by name when a graph is prepared).
+    pub async fn request_device(adapter: &wgpu::Adapter) -> Result<(wgpu::Device, wgpu::Queue)> {
+        adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("dcirnet"),
+                required_features: adapter.features() & Self::optional_features(),
+                required_limits: adapter.limits(),
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| Error::DeviceRequest {
+                adapter: adapter.get_info().name,
+                reason: e.to_string(),
+            })
     }
 
     /// Features that dcirnet uses when the adapter has them (timestamps for profiling).

@@ -62,13 +62,10 @@ impl PreparedGraph {
         ctx: &GpuContext,
         progress: impl FnMut(WarmUpEvent<'_>),
     ) -> Result<Vec<WarmUpStep>> {
-        let firsts = self.first_dispatch_of_each_pipeline();
-        let mut report = Reporter::new(progress, firsts.len());
         match ctx.compile_helper() {
-            Some(helper) => self.warm_up_beside(ctx, helper, &firsts, &mut report)?,
-            None => pollster::block_on(self.warm_up_each(ctx, &firsts, &mut report))?,
+            Some(helper) => self.warm_up_beside(ctx, helper, progress),
+            None => pollster::block_on(self.warm_up_async(ctx, progress)),
         }
-        Ok(report.steps)
     }
 
     /// [`PreparedGraph::warm_up`], awaited between kernels (so that a page can show progress),
@@ -107,10 +104,11 @@ impl PreparedGraph {
         &self,
         ctx: &GpuContext,
         (device, queue): (wgpu::Device, wgpu::Queue),
-        firsts: &[usize],
-        report: &mut Reporter<F>,
-    ) -> Result<()> {
-        let (mine, theirs) = self.split_for_two(firsts);
+        progress: F,
+    ) -> Result<Vec<WarmUpStep>> {
+        let firsts = self.first_dispatch_of_each_pipeline();
+        let report = &mut Reporter::new(progress, firsts.len());
+        let (mine, theirs) = self.split_for_two(&firsts);
         let here = |i: usize| pollster::block_on(self.dispatch_once(ctx, i));
         let helped = std::thread::scope(|scope| -> Result<Vec<usize>> {
             let (tx, rx) = mpsc::channel::<(usize, Duration)>();
@@ -161,7 +159,7 @@ impl PreparedGraph {
                 report.done(kernel, elapsed);
             }
         }
-        Ok(())
+        Ok(std::mem::take(&mut report.steps))
     }
 
     /// Splits `firsts` into this device's share and a helper's, longest first onto the less

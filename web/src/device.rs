@@ -1,6 +1,6 @@
 //! The page's WebGPU device: one device for the network and the point-cloud view, with
-//! every limit the adapter grants (a browser gives WebGPU's defaults unless asked for more, and
-//! the network's largest tensors at camera sizes pass them).
+//! every limit the adapter grants (`GpuContext::request_device`; a browser gives WebGPU's
+//! defaults unless asked for more).
 
 use crate::point_cloud::PointCloudView;
 use dcirnet::{DepthCompleter, Error, GpuContext, KernelProfile, Result};
@@ -36,20 +36,7 @@ pub async fn open(view: (u32, u32)) -> Result<Gpu> {
         .await
         .map_err(|e| Error::NoAdapter(format!("{NO_WEBGPU} ({e})")))?;
     let info = adapter.get_info();
-    let (device, queue) = adapter
-        .request_device(&wgpu::DeviceDescriptor {
-            label: Some("dcirnet"),
-            required_features: adapter.features() & GpuContext::optional_features(),
-            // All the adapter has: a larger frame's tensors fit bigger bindings, and a kernel
-            // that needs more than any of it is refused by name when the network is prepared.
-            required_limits: adapter.limits(),
-            ..Default::default()
-        })
-        .await
-        .map_err(|e| Error::DeviceRequest {
-            adapter: info.name.clone(),
-            reason: e.to_string(),
-        })?;
+    let (device, queue) = GpuContext::request_device(&adapter).await?;
     // A lost device (a driver reset, a watchdog) fails whatever runs next with a vaguer error:
     // say why in the console, where the page's one sentence cannot.
     device.set_device_lost_callback(|reason, message| {
