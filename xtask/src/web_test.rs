@@ -13,7 +13,9 @@
 //!    `[page] ...`, and `window.dcirnetTest` is polled every second, its `message` printed
 //!    whenever it changes, until its `state` is `done` or `error` (or `--timeout-s`, default
 //!    1200: the first run compiles every kernel in SwiftShader);
-//! 4. a screenshot in `TARGET/web/screenshot.png` (on an error too);
+//! 4. a screenshot in `TARGET/web/screenshot.png` (on an error too), then the page's EXR
+//!    download button clicked and its file (`TARGET/web/downloads/completed-depth.exr`) read
+//!    back: it must hold the page's depth bit for bit;
 //! 5. `depth_b64` (float32 metres, little-endian, row-major) against the native EXR: same size,
 //!    max and mean `|browser − native|`, non-finite counts ([`crate::web_depth`]). The
 //!    agreement line is printed last; exit 1 when the max exceeds `--tolerance` (default
@@ -279,6 +281,8 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         Duration::from_secs(120),
     )?;
     print_events(&mut cdp)?;
+    let download = download_exr(&mut cdp, &page, &out.join("downloads"))?;
+    print_events(&mut cdp)?;
     drop(cdp);
     drop(browser);
     drop(server);
@@ -307,6 +311,25 @@ fn check(opts: &Options) -> Result<Agreement, String> {
             native.width, native.height
         ));
     }
+    // The page's "Download … (EXR)" button: the file a visitor gets holds the page's depth.
+    let saved = dcirnet::io::depth::read_depth(&download)
+        .map_err(|e| format!("web-test: the page's download: {e}"))?;
+    let same = saved.metres.len() == values.len()
+        && saved
+            .metres
+            .iter()
+            .zip(&values)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+    if !same {
+        return Err(format!(
+            "web-test: the page's EXR download {} differs from the depth it showed",
+            download.display()
+        ));
+    }
+    println!(
+        "web-test: the page's EXR download {} reads back as its depth, bit for bit",
+        download.display()
+    );
     println!(
         "web-test: the page's frame: {w}x{h}, frame_ms {}; whole test {}",
         r["frame_ms"],
@@ -362,6 +385,46 @@ fn screenshot(cdp: &mut Cdp, page: &Page, path: &Path) -> Result<(), String> {
     )?;
     let png = base64_decode(r["data"].as_str().ok_or("no data")?)?;
     std::fs::write(path, png).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Clicks the page's EXR download button with downloads allowed into `dir` and waits for the
+/// file (at most 60 s); returns its path.
+fn download_exr(cdp: &mut Cdp, page: &Page, dir: &Path) -> Result<PathBuf, String> {
+    let _ = std::fs::remove_dir_all(dir);
+    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let t = Duration::from_secs(30);
+    let dir_text = dir
+        .to_str()
+        .ok_or("web-test: the download folder is not UTF-8")?;
+    cdp.call(
+        None,
+        "Browser.setDownloadBehavior",
+        json!({"behavior": "allow", "downloadPath": dir_text}),
+        t,
+    )?;
+    page.eval(
+        cdp,
+        "document.getElementById('download-exr').click(), true",
+        t,
+    )?;
+    let file = dir.join("completed-depth.exr");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        cdp.pump(Duration::from_millis(500))?;
+        let partial = std::fs::read_dir(dir)
+            .map(|d| {
+                d.flatten()
+                    .any(|e| e.path().extension().is_some_and(|x| x == "crdownload"))
+            })
+            .unwrap_or(false);
+        if !partial && std::fs::metadata(&file).is_ok_and(|m| m.len() > 0) {
+            return Ok(file);
+        }
+    }
+    Err(format!(
+        "web-test: clicking the page's EXR download saved no {} within 60 s",
+        file.display()
+    ))
 }
 
 /// The page's whole layout as a screenshot clip.
