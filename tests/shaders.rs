@@ -201,6 +201,8 @@ fn a_graph_whose_kernel_passes_a_device_limit_is_refused_by_name() {
             max_storage_buffers_per_shader_stage: 2,
             ..Default::default()
         };
+        assert!(dcirnet::shader::grants_webgpu_defaults(&defaults));
+        assert!(!dcirnet::shader::grants_webgpu_defaults(&narrow));
         let e = dcirnet::graph::check_limits(&g, &narrow)
             .unwrap_err()
             .to_string();

@@ -5,7 +5,7 @@ use super::plan::{padded, MemoryPlan, MemoryReport};
 use super::{Graph, TensorId, TensorInfo, TensorKind};
 use crate::context::{BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
-use crate::shader::KernelKey;
+use crate::shader::{grants_webgpu_defaults, KernelKey};
 use std::num::NonZeroU64;
 use std::sync::Arc;
 
@@ -73,7 +73,8 @@ fn gpu_err(action: &str) -> impl Fn(wgpu::Error) -> Error + '_ {
 /// Checks `graph` against a device's `limits` before anything is allocated: every tensor within
 /// `max_storage_buffer_binding_size`, every dispatch within `max_compute_workgroups_per_dimension`,
 /// every kernel's bindings, workgroup size and workgroup memory within the device's
-/// ([`KernelResources`](crate::shader::KernelResources)). The error names the tensor or kernel and the limit.
+/// ([`KernelResources`](crate::shader::KernelResources), read only where the device grants less
+/// than WebGPU's defaults, which every kernel fits). The error names the tensor or kernel and the limit.
 pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
     let max_binding = limits.max_storage_buffer_binding_size;
     for t in graph.tensors() {
@@ -93,11 +94,15 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
             });
         }
     }
-    let mut kernels: Vec<&KernelKey> = graph
-        .nodes()
-        .iter()
-        .flat_map(|n| n.dispatches.iter().map(|d| &d.kernel))
-        .collect();
+    let mut kernels: Vec<&KernelKey> = if grants_webgpu_defaults(limits) {
+        Vec::new()
+    } else {
+        graph
+            .nodes()
+            .iter()
+            .flat_map(|n| n.dispatches.iter().map(|d| &d.kernel))
+            .collect()
+    };
     kernels.sort();
     kernels.dedup();
     for key in kernels {

@@ -8,7 +8,7 @@ mod sources;
 
 pub use interface::{KernelInterface, KernelVariant, Slot};
 pub use preprocess::preprocess;
-pub use resources::KernelResources;
+pub use resources::{grants_webgpu_defaults, KernelResources};
 pub use sources::{shader_names, shader_source, snippet_source};
 
 use std::collections::BTreeMap;

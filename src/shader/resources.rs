@@ -5,6 +5,8 @@
 //! ([`crate::graph::check_limits`]) and a plain test holds every variant to those defaults.
 
 use super::KernelKey;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 /// A kernel variant's needs, read from its WGSL by naga.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -67,62 +69,101 @@ impl KernelResources {
 
     /// The first of `limits` this kernel passes, as (limit's name, the limit, what it needs).
     pub fn first_limit_passed(&self, limits: &wgpu::Limits) -> Option<(&'static str, u32, u32)> {
+        per_kernel_limits(limits)
+            .into_iter()
+            .zip(self.needs())
+            .find(|&((_, limit), need)| need > limit)
+            .map(|((name, limit), need)| (name, limit, need))
+    }
+
+    /// What this kernel needs of each of [`per_kernel_limits`], in its order.
+    fn needs(&self) -> [u32; 9] {
         let [x, y, z] = self.workgroup_size;
         [
-            (
-                "max_storage_buffers_per_shader_stage",
-                limits.max_storage_buffers_per_shader_stage,
-                self.storage_buffers,
-            ),
-            (
-                "max_uniform_buffers_per_shader_stage",
-                limits.max_uniform_buffers_per_shader_stage,
-                self.uniform_buffers,
-            ),
-            (
-                "max_sampled_textures_per_shader_stage",
-                limits.max_sampled_textures_per_shader_stage,
-                self.sampled_textures,
-            ),
-            (
-                "max_storage_textures_per_shader_stage",
-                limits.max_storage_textures_per_shader_stage,
-                self.storage_textures,
-            ),
-            (
-                "max_compute_invocations_per_workgroup",
-                limits.max_compute_invocations_per_workgroup,
-                self.invocations(),
-            ),
-            (
-                "max_compute_workgroup_size_x",
-                limits.max_compute_workgroup_size_x,
-                x,
-            ),
-            (
-                "max_compute_workgroup_size_y",
-                limits.max_compute_workgroup_size_y,
-                y,
-            ),
-            (
-                "max_compute_workgroup_size_z",
-                limits.max_compute_workgroup_size_z,
-                z,
-            ),
-            (
-                "max_compute_workgroup_storage_size",
-                limits.max_compute_workgroup_storage_size,
-                self.workgroup_bytes,
-            ),
+            self.storage_buffers,
+            self.uniform_buffers,
+            self.sampled_textures,
+            self.storage_textures,
+            self.invocations(),
+            x,
+            y,
+            z,
+            self.workgroup_bytes,
         ]
-        .into_iter()
-        .find(|&(_, limit, need)| need > limit)
     }
 }
 
+/// Whether `limits` grant at least WebGPU's defaults on every per-kernel limit. Every variant
+/// fits those (`tests/shaders.rs::every_variant_fits_webgpus_default_limits`), so only a device
+/// that grants less has its kernels read ([`crate::graph::check_limits`]): reading the unrolled
+/// CPU-profile kernels takes about 0.4 s.
+pub fn grants_webgpu_defaults(limits: &wgpu::Limits) -> bool {
+    let defaults = per_kernel_limits(&wgpu::Limits::default());
+    per_kernel_limits(limits)
+        .iter()
+        .zip(defaults)
+        .all(|(&(_, have), (_, default))| have >= default)
+}
+
+/// The limits that bound one kernel, named as `wgpu::Limits` names them.
+fn per_kernel_limits(limits: &wgpu::Limits) -> [(&'static str, u32); 9] {
+    [
+        (
+            "max_storage_buffers_per_shader_stage",
+            limits.max_storage_buffers_per_shader_stage,
+        ),
+        (
+            "max_uniform_buffers_per_shader_stage",
+            limits.max_uniform_buffers_per_shader_stage,
+        ),
+        (
+            "max_sampled_textures_per_shader_stage",
+            limits.max_sampled_textures_per_shader_stage,
+        ),
+        (
+            "max_storage_textures_per_shader_stage",
+            limits.max_storage_textures_per_shader_stage,
+        ),
+        (
+            "max_compute_invocations_per_workgroup",
+            limits.max_compute_invocations_per_workgroup,
+        ),
+        (
+            "max_compute_workgroup_size_x",
+            limits.max_compute_workgroup_size_x,
+        ),
+        (
+            "max_compute_workgroup_size_y",
+            limits.max_compute_workgroup_size_y,
+        ),
+        (
+            "max_compute_workgroup_size_z",
+            limits.max_compute_workgroup_size_z,
+        ),
+        (
+            "max_compute_workgroup_storage_size",
+            limits.max_compute_workgroup_storage_size,
+        ),
+    ]
+}
+
 impl KernelKey {
-    /// What this variant asks of a device ([`KernelResources`]).
+    /// What this variant asks of a device ([`KernelResources`]). Parsed once per process (a
+    /// completer checks its graph at each size it tries and again when preparing it), without
+    /// naga's validation, which the tests and the driver do.
     pub fn resources(&self) -> Result<KernelResources, String> {
-        KernelResources::of(&self.validate()?)
+        static SEEN: OnceLock<Mutex<HashMap<KernelKey, KernelResources>>> = OnceLock::new();
+        let seen = SEEN.get_or_init(Default::default);
+        // A panic while holding the lock cannot leave the map inconsistent: take it anyway.
+        if let Some(r) = seen.lock().unwrap_or_else(|e| e.into_inner()).get(self) {
+            return Ok(*r);
+        }
+        let text = self.wgsl()?;
+        let module = naga::front::wgsl::parse_str(&text).map_err(|e| e.emit_to_string(&text))?;
+        let r = KernelResources::of(&module)?;
+        seen.lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(self.clone(), r);
+        Ok(r)
     }
 }
