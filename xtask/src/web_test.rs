@@ -13,9 +13,9 @@
 //!    `[page] ...`, and `window.dcirnetTest` is polled every second, its `message` printed
 //!    whenever it changes, until its `state` is `done` or `error` (or `--timeout-s`, default
 //!    1200: the first run compiles every kernel in SwiftShader);
-//! 4. a screenshot in `TARGET/web/screenshot.png` (on an error too), then the page's EXR
-//!    download button clicked and its file (`TARGET/web/downloads/completed-depth.exr`) read
-//!    back: it must hold the page's depth bit for bit;
+//! 4. a screenshot in `TARGET/web/screenshot.png` (on an error too), then the page's two
+//!    download buttons clicked and their files (`TARGET/web/downloads/`) read back: the EXR
+//!    must hold the page's depth bit for bit, the 16-bit PNG be within half a unit of it;
 //! 5. `depth_b64` (float32 metres, little-endian, row-major) against the native EXR: same size,
 //!    max and mean `|browser − native|`, non-finite counts ([`crate::web_depth`]). The
 //!    agreement line is printed last; exit 1 when the max exceeds `--tolerance` (default
@@ -281,7 +281,22 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         Duration::from_secs(120),
     )?;
     print_events(&mut cdp)?;
-    let download = download_exr(&mut cdp, &page, &out.join("downloads"))?;
+    let downloads = out.join("downloads");
+    let _ = std::fs::remove_dir_all(&downloads);
+    let exr = download(
+        &mut cdp,
+        &page,
+        &downloads,
+        "download-exr",
+        "completed-depth.exr",
+    )?;
+    let png = download(
+        &mut cdp,
+        &page,
+        &downloads,
+        "download-png",
+        "completed-depth.png",
+    )?;
     print_events(&mut cdp)?;
     drop(cdp);
     drop(browser);
@@ -312,7 +327,7 @@ fn check(opts: &Options) -> Result<Agreement, String> {
         ));
     }
     // The page's "Download … (EXR)" button: the file a visitor gets holds the page's depth.
-    let saved = dcirnet::io::depth::read_depth(&download)
+    let saved = dcirnet::io::depth::read_depth(&exr)
         .map_err(|e| format!("web-test: the page's download: {e}"))?;
     let same = saved.metres.len() == values.len()
         && saved
@@ -323,12 +338,38 @@ fn check(opts: &Options) -> Result<Agreement, String> {
     if !same {
         return Err(format!(
             "web-test: the page's EXR download {} differs from the depth it showed",
-            download.display()
+            exr.display()
         ));
     }
     println!(
         "web-test: the page's EXR download {} reads back as its depth, bit for bit",
-        download.display()
+        exr.display()
+    );
+    // The 16-bit PNG is in the frame's units per metre: within half a unit of the depth.
+    let options = dcirnet::io::depth::DepthReadOptions {
+        units_per_metre: opts.scale as f32,
+        exr_channel: None,
+    };
+    let units = dcirnet::io::depth::read_depth_with(&png, &options)
+        .map_err(|e| format!("web-test: the page's PNG download: {e}"))?;
+    let half_unit = 0.5 / opts.scale + 1e-6;
+    let worst = units
+        .metres
+        .iter()
+        .zip(&values)
+        .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+        .fold(0.0, f64::max);
+    if units.metres.len() != values.len() || worst > half_unit {
+        return Err(format!(
+            "web-test: the page's PNG download {} is {worst:.2e} m off its depth (half a unit: \
+             {half_unit:.2e} m)",
+            png.display()
+        ));
+    }
+    println!(
+        "web-test: the page's 16-bit PNG download {} is within half a unit of its depth \
+         (max {worst:.2e} m)",
+        png.display()
     );
     println!(
         "web-test: the page's frame: {w}x{h}, frame_ms {}; whole test {}",
@@ -387,10 +428,15 @@ fn screenshot(cdp: &mut Cdp, page: &Page, path: &Path) -> Result<(), String> {
     std::fs::write(path, png).map_err(|e| format!("{}: {e}", path.display()))
 }
 
-/// Clicks the page's EXR download button with downloads allowed into `dir` and waits for the
-/// file (at most 60 s); returns its path.
-fn download_exr(cdp: &mut Cdp, page: &Page, dir: &Path) -> Result<PathBuf, String> {
-    let _ = std::fs::remove_dir_all(dir);
+/// Clicks the page's button `button` with downloads allowed into `dir` and waits for its file
+/// `name` (at most 60 s); returns its path.
+fn download(
+    cdp: &mut Cdp,
+    page: &Page,
+    dir: &Path,
+    button: &str,
+    name: &str,
+) -> Result<PathBuf, String> {
     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let t = Duration::from_secs(30);
     let dir_text = dir
@@ -402,12 +448,9 @@ fn download_exr(cdp: &mut Cdp, page: &Page, dir: &Path) -> Result<PathBuf, Strin
         json!({"behavior": "allow", "downloadPath": dir_text}),
         t,
     )?;
-    page.eval(
-        cdp,
-        "document.getElementById('download-exr').click(), true",
-        t,
-    )?;
-    let file = dir.join("completed-depth.exr");
+    let click = format!("document.getElementById('{button}').click(), true");
+    page.eval(cdp, &click, t)?;
+    let file = dir.join(name);
     let deadline = Instant::now() + Duration::from_secs(60);
     while Instant::now() < deadline {
         cdp.pump(Duration::from_millis(500))?;
@@ -422,7 +465,7 @@ fn download_exr(cdp: &mut Cdp, page: &Page, dir: &Path) -> Result<PathBuf, Strin
         }
     }
     Err(format!(
-        "web-test: clicking the page's EXR download saved no {} within 60 s",
+        "web-test: clicking the page's {button} saved no {} within 60 s",
         file.display()
     ))
 }
