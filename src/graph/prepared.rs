@@ -94,15 +94,33 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
             });
         }
     }
-    let mut kernels: Vec<&KernelKey> = if grants_webgpu_defaults(limits) {
-        Vec::new()
-    } else {
-        graph
-            .nodes()
-            .iter()
-            .flat_map(|n| n.dispatches.iter().map(|d| &d.kernel))
-            .collect()
-    };
+    // Every variant fits WebGPU's defaults (tests/shaders.rs), so only a device granting less
+    // has its kernels read: parsing the unrolled CPU-profile kernels takes about 0.4 s.
+    if !grants_webgpu_defaults(limits) {
+        check_kernel_needs(graph, limits)?;
+    }
+    let max_groups = limits.max_compute_workgroups_per_dimension;
+    for node in graph.nodes() {
+        for d in &node.dispatches {
+            if let Some(&g) = d.workgroups.iter().find(|&&g| g > max_groups) {
+                return Err(Error::TooManyWorkgroups {
+                    label: node.label.clone(),
+                    groups: g,
+                    limit: max_groups,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Each distinct kernel of `graph` against the per-kernel `limits` ([`KernelKey::resources`]).
+fn check_kernel_needs(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
+    let mut kernels: Vec<&KernelKey> = graph
+        .nodes()
+        .iter()
+        .flat_map(|n| n.dispatches.iter().map(|d| &d.kernel))
+        .collect();
     kernels.sort();
     kernels.dedup();
     for key in kernels {
@@ -117,18 +135,6 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
                 needs,
                 limit,
             });
-        }
-    }
-    let max_groups = limits.max_compute_workgroups_per_dimension;
-    for node in graph.nodes() {
-        for d in &node.dispatches {
-            if let Some(&g) = d.workgroups.iter().find(|&&g| g > max_groups) {
-                return Err(Error::TooManyWorkgroups {
-                    label: node.label.clone(),
-                    groups: g,
-                    limit: max_groups,
-                });
-            }
         }
     }
     Ok(())
@@ -191,8 +197,8 @@ fn allocate_tensors(
     }
     let (chunks, chunk_fill) = weight_chunks(limits, &weights);
     for (c, members) in chunks.iter().enumerate() {
-        // Written through the queue, not mapped at creation: a browser refuses such mappings
-        // once its shared memory for them runs short, and the queue's copy costs little.
+        // Written through the queue (one staging copy): the same path on every backend, the
+        // browser's included, with no mapping to get wrong.
         let buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(&format!("{label}/weights{c}")),
             size: chunk_fill[c],

@@ -5,8 +5,6 @@
 //! ([`crate::graph::check_limits`]) and a plain test holds every variant to those defaults.
 
 use super::KernelKey;
-use std::collections::HashMap;
-use std::sync::{Mutex, OnceLock};
 
 /// A kernel variant's needs, read from its WGSL by naga.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -148,22 +146,11 @@ fn per_kernel_limits(limits: &wgpu::Limits) -> [(&'static str, u32); 9] {
 }
 
 impl KernelKey {
-    /// What this variant asks of a device ([`KernelResources`]). Parsed once per process (a
-    /// completer checks its graph at each size it tries and again when preparing it), without
-    /// naga's validation, which the tests and the driver do.
+    /// What this variant asks of a device ([`KernelResources`]), from its WGSL parsed by naga
+    /// (without validation, which the tests and the driver do).
     pub fn resources(&self) -> Result<KernelResources, String> {
-        static SEEN: OnceLock<Mutex<HashMap<KernelKey, KernelResources>>> = OnceLock::new();
-        let seen = SEEN.get_or_init(Default::default);
-        // A panic while holding the lock cannot leave the map inconsistent: take it anyway.
-        if let Some(r) = seen.lock().unwrap_or_else(|e| e.into_inner()).get(self) {
-            return Ok(*r);
-        }
         let text = self.wgsl()?;
         let module = naga::front::wgsl::parse_str(&text).map_err(|e| e.emit_to_string(&text))?;
-        let r = KernelResources::of(&module)?;
-        seen.lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .insert(self.clone(), r);
-        Ok(r)
+        KernelResources::of(&module)
     }
 }
