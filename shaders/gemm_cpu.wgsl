@@ -6,14 +6,14 @@
 // no lane idles on columns past N.
 // Flags: AVEC4 (K a multiple of 4: A read as vec4 along K), CVEC4 (N a multiple of 4). Defines:
 // TM (rows per invocation). The epilogue is chosen by the parameters (snippet epilogue).
-// IM2COL: A is read as an implicit-GEMM convolution (snippet im2col): the K loop runs over the
+// A is always read as an implicit-GEMM convolution (snippet im2col): the K loop runs over the
 // taps, and inside a tap over the input channels, so each row's source pixel is found once per
-// tap; with AVEC4 the channels are read as vec4. RESAMPLE (with IM2COL): the input is read
-// through a bilinear resize.
+// tap; with AVEC4 the channels are read as vec4. A plain [M, K] matrix is a 1x1 conv over an
+// M x 1 grid (`GemmParams::new` in src/ops/gemm.rs), so that Linear layers and convs share one
+// compiled body: lavapipe takes tens of seconds to compile each (notes/cold-start.md). There is
+// no RESAMPLE form here: on this profile a conv resizes such an input first (src/ops/conv.rs).
 #import epilogue
-#ifdef IM2COL
 #import im2col
-#endif
 
 #ifdef AVEC4
 @group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
@@ -29,19 +29,9 @@ alias AV = f32;
 @group(0) @binding(5) var<storage, read_write> c: array<f32>;
 #endif
 
-#ifdef IM2COL
 fn a_load(s: ASrc, kk: u32) -> AV {
-    let i = s.base + kk;
-#ifdef RESAMPLE
-    let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
-    let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
-    let v = (1.0 - s.ly) * top + s.ly * bottom;
-#else
-    let v = a[i];
-#endif
-    return select(AV(0.0), v, s.on);
+    return select(AV(0.0), a[s.base + kk], s.on);
 }
-#endif
 
 @compute @workgroup_size(4, 4, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -60,32 +50,20 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let kq = p.k;
 #endif
     // Rows past M re-read the last row; their results are never stored.
-#ifdef IM2COL
 #for I in 0..TM
     let o${I} = conv_origin(min(row0 + ${I}u, p.m - 1u));
 #endfor
-    let ntaps = p.ntaps;
-#else
-#for I in 0..TM
-    let ra${I} = min(row0 + ${I}u, p.m - 1u) * kq;
-#endfor
-    let ntaps = 1u;
-#endif
 #for I in 0..TM
 #for J in 0..4
     var acc${I}_${J} = vec4<f32>(0.0);
 #endfor
 #endfor
-    for (var tap = 0u; tap < ntaps; tap++) {
-#ifdef IM2COL
+    for (var tap = 0u; tap < p.ntaps; tap++) {
         let t = tap_offset(tap);
 #for I in 0..TM
         let s${I} = conv_source(o${I}, t);
 #endfor
         let brow = tap * p.b_tap + p.b_off;
-#else
-        let brow = 0u;
-#endif
 #ifdef AVEC4
         for (var kk = 0u; kk < kq; kk++) {
             let bb = (brow + kk * 4u) * ldb4 + cb;
@@ -95,11 +73,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #endfor
 #for I in 0..TM
-#ifdef IM2COL
             let a${I} = a_load(s${I}, kk);
-#else
-            let a${I} = a[ra${I} + kk];
-#endif
 #for J in 0..4
             acc${I}_${J} += a${I}.x * b0_${J} + a${I}.y * b1_${J} + a${I}.z * b2_${J} + a${I}.w * b3_${J};
 #endfor
@@ -112,11 +86,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
             let b${J} = b[bb + ${J}u];
 #endfor
 #for I in 0..TM
-#ifdef IM2COL
             let a${I} = a_load(s${I}, kk);
-#else
-            let a${I} = a[ra${I} + kk];
-#endif
 #for J in 0..4
             acc${I}_${J} += a${I} * b${J};
 #endfor

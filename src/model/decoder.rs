@@ -2,8 +2,9 @@
 //! PPM on P3, lateral 1×1 convs, the top-down path, the FPN 3×3 convs and `fpn_bottleneck`, then
 //! `conv_seg` and the bilinear resize to the input size (docs/design.md#upernet-decoder).
 //!
-//! The PPM's `cat` + `resize` is read by the bottleneck conv itself (its A-read resamples the
-//! pooled maps); `fpn_bottleneck`'s has the choices of [`CatMode`].
+//! The PPM's `cat` + `resize` is read by the bottleneck conv itself (in the GPU profile its
+//! A-read resamples the pooled maps; the CPU profile resizes each first, see
+//! [`gemm::fuses_resample`]); `fpn_bottleneck`'s has the choices of [`CatMode`].
 
 use super::config::DcirConfig;
 use super::convs;
@@ -32,7 +33,9 @@ pub enum CatMode {
     /// conv reading the four (one accumulating dispatch per level).
     PerLevel,
     /// Read the four levels through the resampling A-read: no upsampled copy at all (the least
-    /// memory), one accumulating dispatch per level.
+    /// memory), one accumulating dispatch per level. Where the profile's GEMM has no such A-read
+    /// ([`gemm::fuses_resample`]: the CPU profile) each level is resized into its own tensor
+    /// first, as with [`CatMode::PerLevel`].
     Fused,
 }
 

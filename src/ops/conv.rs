@@ -1,6 +1,6 @@
 //! Convolutions over channels-last maps `[H, W, C]` as implicit GEMMs: the GEMM kernels of
-//! [`super::gemm`] with their A operand read through the `IM2COL` hook (and `RESAMPLE`, a
-//! bilinear resize inside the A-read), so that the bias, activation and residual epilogue are
+//! [`super::gemm`] with their A operand read through the `IM2COL` hook (and, in the GPU profile,
+//! `RESAMPLE`, a bilinear resize inside the A-read), so that the bias, activation and residual epilogue are
 //! shared with Linear layers.
 //!
 //! Weights are re-laid out once at load from PyTorch's `[Cout, Cin, kh, kw]` to B = `[kh·kw·Cin',
@@ -9,11 +9,13 @@
 //!
 //! A conv may read several inputs whose channels are concatenated ([`conv2d_cat`]): it runs one
 //! dispatch per input, each adding its share to the output (`accum`), the last with the
-//! epilogue. Inputs of another spatial size than the conv's grid are resampled bilinearly in the
-//! A-read (`F.interpolate(..., align_corners=False)` of that input), so the concatenation of
-//! resized maps is never materialised.
+//! epilogue. Inputs of another spatial size than the conv's grid are resampled bilinearly
+//! (`F.interpolate(..., align_corners=False)` of that input): in the A-read where the profile's
+//! GEMM [fuses it](gemm::fuses_resample), else by a resize of that input's channels first. The
+//! concatenation of resized maps is never materialised.
 
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
+use super::resize;
 use crate::error::{Error, Result};
 use crate::graph::{Dispatch, Graph, Layout, TensorId};
 use std::sync::Arc;
@@ -402,7 +404,8 @@ pub fn conv2d(
 
 /// A conv over the channel concatenation of `inputs` on the grid `grid` (default: the first
 /// input's size). Inputs of another size are resized to the grid (bilinear,
-/// `align_corners=False`) inside the A-read. One dispatch per input.
+/// `align_corners=False`), inside the A-read where the profile [fuses it](gemm::fuses_resample).
+/// One dispatch per input.
 pub fn conv2d_cat(
     g: &mut Graph,
     inputs: &[ConvInput],
@@ -476,7 +479,13 @@ pub fn conv2d_cat(
         .collect();
     let mut dispatches = Vec::with_capacity(inputs.len());
     for (pos, &i) in order.iter().enumerate() {
-        let (h, wd, c, off, count) = geo[i];
+        let (mut h, mut wd, mut c, mut off, count) = geo[i];
+        let mut x = inputs[i].tensor;
+        if (h, wd) != (gh, gw) && !gemm::fuses_resample(profile) {
+            let name = format!("{label}.resize{i}");
+            x = resize::resize_channels(g, x, (off, count), (gh, gw), None, &name)?;
+            (h, wd, c, off) = (gh, gw, count, 0);
+        }
         let last = pos + 1 == order.len();
         let resample = (h, wd) != (gh, gw);
         let variant = Variant {
@@ -516,7 +525,7 @@ pub fn conv2d_cat(
         .with_epilogue(bias.is_some(), act, residual.is_some());
         let d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
             .params(&params)
-            .bind(gemm::slot::A, inputs[i].tensor)
+            .bind(gemm::slot::A, x)
             .bind(gemm::slot::B, w.w);
         dispatches.push(gemm::bind_epilogue(d, bias, residual, w.w).bind(gemm::slot::C, out));
     }

@@ -3,7 +3,10 @@
 //! `A` is `[M, K]` (tokens × channels); `B` is a weight re-laid out once at load to `[K, ldb]`
 //! with `ldb = N` rounded up to 16 (PyTorch stores Linear weights `[N, K]`). Two designs:
 //! - [`KernelProfile::Cpu`]: each invocation keeps a `TM × 16` block of C in registers and reads
-//!   A and B directly as vec4 (`shaders/gemm_cpu.wgsl`);
+//!   A and B directly as vec4 (`shaders/gemm_cpu.wgsl`). It reads every A as an implicit-GEMM
+//!   conv, a matrix being a 1×1 conv over an `M × 1` grid ([`GemmParams::new`]), so Linear
+//!   layers and convs share one compiled body, and it has no resampling A-read
+//!   ([`fuses_resample`]): lavapipe compiles each body for tens of seconds (notes/cold-start.md);
 //! - [`KernelProfile::Gpu`]: 64×64 workgroup tiles staged in workgroup memory (`shaders/gemm_gpu.wgsl`).
 
 use crate::context::KernelProfile;
@@ -143,7 +146,8 @@ impl Act {
     }
 }
 
-/// How a GEMM kernel reads its A operand.
+/// How a GEMM kernel reads its A operand. The CPU profile compiles [`AMode::Matrix`] and
+/// [`AMode::Im2col`] into one body and has no [`AMode::Resample`] ([`fuses_resample`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum AMode {
     /// A dense `[M, K]` matrix.
@@ -169,21 +173,41 @@ pub struct Variant {
 }
 
 impl Variant {
-    /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile).
+    /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile;
+    /// the A mode by the CPU profile, whose one body reads every A as a conv).
+    ///
+    /// # Panics
+    /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it: the graph
+    /// builders resize such inputs first ([`crate::ops::conv::conv2d_cat`]).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();
-        d.flag_if("IM2COL", self.a != AMode::Matrix)
-            .flag_if("RESAMPLE", self.a == AMode::Resample);
         match profile {
             KernelProfile::Cpu => {
+                assert!(
+                    self.a != AMode::Resample,
+                    "the CPU profile has no resampling GEMM"
+                );
                 d.set("TM", CPU_TM as u32)
                     .flag_if("AVEC4", self.avec4)
                     .flag_if("CVEC4", self.cvec4);
                 KernelKey::new("gemm_cpu", d)
             }
-            KernelProfile::Gpu => KernelKey::new("gemm_gpu", d),
+            KernelProfile::Gpu => {
+                d.flag_if("IM2COL", self.a != AMode::Matrix)
+                    .flag_if("RESAMPLE", self.a == AMode::Resample);
+                KernelKey::new("gemm_gpu", d)
+            }
         }
     }
+}
+
+/// Whether `profile`'s GEMM reads a conv input through a bilinear resize ([`AMode::Resample`]).
+/// The CPU profile does not: that body took longer than any other to compile on lavapipe (52 s,
+/// in a cold start of 77 s, notes/cold-start.md), and in this network's default graph it only
+/// saved resized copies of the PPM's pooled maps (at 1/32 scale), so a conv there resizes such
+/// an input first.
+pub fn fuses_resample(profile: KernelProfile) -> bool {
+    profile == KernelProfile::Gpu
 }
 
 /// The uniform block of every GEMM kernel (`GemmParams` in `shaders/shared/epilogue.wgsl`).
@@ -242,13 +266,27 @@ pub struct GemmParams {
 }
 
 impl GemmParams {
-    /// A plain GEMM of C `m × n` over depth `k`, B of row stride `ldb`, with no epilogue.
+    /// A plain GEMM of C `m × n` over depth `k`, B of row stride `ldb`, with no epilogue. Its
+    /// conv geometry is that of a 1×1 conv over an `m × 1` grid of `k` channels, which is how
+    /// the CPU kernel reads a matrix; convs set their own.
     pub fn new(m: usize, n: usize, k: usize, ldb: usize) -> Self {
         GemmParams {
             m: m as u32,
             n: n as u32,
             k: k as u32,
             ldb: ldb as u32,
+            in_h: m as u32,
+            in_w: 1,
+            out_w: 1,
+            kw: 1,
+            ntaps: 1,
+            stride: 1,
+            b_tap: k as u32,
+            x_stride: k as u32,
+            src_h: m as u32,
+            src_w: 1,
+            scale_y: 1.0,
+            scale_x: 1.0,
             col_blocks: col_blocks(n) as u32,
             ..Default::default()
         }
@@ -317,14 +355,20 @@ pub fn bind_epilogue(
         .bind(slot::RESIDUAL, residual.unwrap_or(filler))
 }
 
-/// Every variant, for validation: all A modes and vec4 flags.
+/// Every variant, for validation: all A modes (one for the CPU profile) and vec4 flags.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let vec_flags: &[(bool, bool)] = match profile {
-        KernelProfile::Cpu => &[(false, false), (false, true), (true, false), (true, true)],
-        KernelProfile::Gpu => &[(false, false)],
+    let (modes, vec_flags): (&[AMode], &[(bool, bool)]) = match profile {
+        KernelProfile::Cpu => (
+            &[AMode::Im2col],
+            &[(false, false), (false, true), (true, false), (true, true)],
+        ),
+        KernelProfile::Gpu => (
+            &[AMode::Matrix, AMode::Im2col, AMode::Resample],
+            &[(false, false)],
+        ),
     };
     let mut v = Vec::new();
-    for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
+    for &a in modes {
         for &(avec4, cvec4) in vec_flags {
             v.push(KernelVariant {
                 key: Variant { a, avec4, cvec4 }.key(profile),
