@@ -1,7 +1,7 @@
 //! `bench model`: the whole DCIRNet end to end (frame in, completed depth read back) for the
 //! paper and tiny configurations, next to the PyTorch reference on the CPU with the same weights
 //! in the same run, with GFLOP/s against the GEMM ceiling of the same run, per-stage GPU times,
-//! the number of pipelines, the static memory plan, and the cold start of a new process with an
+//! the number of pipelines, the static memory plan, and the cold start (at every size) of a new process with an
 //! empty and a populated Mesa shader cache.
 
 use dcirnet::graph::timing;
@@ -144,7 +144,9 @@ fn bench_torch(
 }
 
 /// `bench cold-start --weights W --size HxW` (the child process of the cold-start measurement):
-/// prints `open_s build_s first_s` of a fresh process.
+/// prints `open_s build_s compile_s first_s` of a fresh process that does what `dcirnet complete`
+/// does before its first frame: the warm-up, which compiles every kernel (on two devices where
+/// the driver compiles on its queue thread, `GpuContext::compile_helper`).
 pub fn cold_start_child(args: &[String]) -> Result<(), String> {
     let e = |e: dcirnet::Error| e.to_string();
     let weights = crate::flag(args, "--weights").ok_or("--weights W")?;
@@ -157,11 +159,42 @@ pub fn cold_start_child(args: &[String]) -> Result<(), String> {
     let completer =
         DepthCompleter::new(&ctx, &net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
     let build_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    completer.warm_up(|_| {}).map_err(e)?;
+    let compile_s = t.elapsed().as_secs_f64();
     let (rgb, depth) = frame(h, w, 7);
     let t = Instant::now();
     completer.complete(&rgb, &depth).map_err(e)?;
-    println!("{open_s} {build_s} {}", t.elapsed().as_secs_f64());
+    println!(
+        "{open_s} {build_s} {compile_s} {}",
+        t.elapsed().as_secs_f64()
+    );
     Ok(())
+}
+
+/// One cold start of a new process, in seconds.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct ColdStart {
+    /// The whole process.
+    pub wall: f64,
+    /// GPU context and weights.
+    pub open: f64,
+    /// Pipelines, bind groups and buffers.
+    pub build: f64,
+    /// The warm-up: every kernel's first dispatch (the driver's compile).
+    pub compile: f64,
+    /// The first frame.
+    pub first: f64,
+}
+
+impl ColdStart {
+    /// `process W s = context+weights … + pipelines/buffers … + kernel compile … + first frame …`.
+    pub fn describe(&self) -> String {
+        format!(
+            "process {:.2} s = context+weights {:.2} s + pipelines/buffers {:.2} s + kernel compile (warm-up) {:.2} s + first frame {:.2} s",
+            self.wall, self.open, self.build, self.compile, self.first
+        )
+    }
 }
 
 /// Runs the child in a new process with the given driver shader-cache directory (Mesa's and
@@ -171,7 +204,7 @@ pub(crate) fn cold_start(
     size: &str,
     cache: &Path,
     env: &[(&str, &str)],
-) -> Result<[f64; 4], String> {
+) -> Result<ColdStart, String> {
     let exe = std::env::current_exe().map_err(|e| e.to_string())?;
     let t = Instant::now();
     let out = Command::new(exe)
@@ -195,7 +228,13 @@ pub(crate) fn cold_start(
         .filter_map(|s| s.parse().ok())
         .collect();
     match v.as_slice() {
-        [a, b, c] => Ok([wall, *a, *b, *c]),
+        &[open, build, compile, first] => Ok(ColdStart {
+            wall,
+            open,
+            build,
+            compile,
+            first,
+        }),
         _ => Err(format!("cold-start child printed {text:?}")),
     }
 }
@@ -280,39 +319,50 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let t = reference
                 .as_ref()
                 .and_then(|m| m.get(&format!("{h}x{w}")).copied());
-            summary.push((config.to_string(), (h, w), r, t));
-        }
-        if cold {
-            let size = format!("{}x{}", sizes.last().unwrap().0, sizes.last().unwrap().1);
-            let cache =
-                std::env::temp_dir().join(format!("dcirnet-cold-{config}-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&cache);
-            let empty = cold_start(&weights, &size, &cache, &[])?;
-            let warm = cold_start(&weights, &size, &cache, &[])?;
-            let _ = std::fs::remove_dir_all(&cache);
-            for (what, v) in [("empty Mesa cache", empty), ("populated Mesa cache", warm)] {
-                println!(
-                    "cold start {config} {size}, {what}: process {:.2} s = context+weights {:.2} s + pipelines/buffers {:.2} s + first inference {:.2} s",
-                    v[0], v[1], v[2], v[3]
-                );
-            }
+            let cold_s = if cold {
+                let size = format!("{h}x{w}");
+                let cache = std::env::temp_dir().join(format!(
+                    "dcirnet-cold-{config}-{size}-{}",
+                    std::process::id()
+                ));
+                let _ = std::fs::remove_dir_all(&cache);
+                let empty = cold_start(&weights, &size, &cache, &[])?;
+                let warm = cold_start(&weights, &size, &cache, &[])?;
+                let _ = std::fs::remove_dir_all(&cache);
+                for (what, v) in [("empty Mesa cache", empty), ("populated Mesa cache", warm)] {
+                    println!("cold start {config} {size}, {what}: {}", v.describe());
+                }
+                Some(empty.wall)
+            } else {
+                None
+            };
+            summary.push((config.to_string(), (h, w), r, t, cold_s));
         }
     }
     let ceiling_after = crate::bench_gemm::gemm_rate(&ctx, 1024, 1024, 1024)?;
     let ceiling = 0.5 * (ceiling_before + ceiling_after);
     println!("\nGEMM ceiling (1024^3): {ceiling_before:.2} GFLOP/s at the start, {ceiling_after:.2} at the end; mean {ceiling:.2}");
     println!(
-        "{:>6} {:>8} {:>11} {:>9} {:>8} {:>12} {:>9} {:>10}",
-        "config", "size", "engine s", "GFLOP/s", "ceiling", "PyTorch s", "torch/us", "pipelines"
+        "{:>6} {:>8} {:>11} {:>9} {:>8} {:>12} {:>9} {:>10} {:>8}",
+        "config",
+        "size",
+        "engine s",
+        "GFLOP/s",
+        "ceiling",
+        "PyTorch s",
+        "torch/us",
+        "pipelines",
+        "cold s"
     );
-    for (config, (h, w), r, t) in &summary {
+    for (config, (h, w), r, t, cold_s) in &summary {
         let rate = r.flops as f64 / r.warm_median_s / 1e9;
         let (ts, ratio) = match t {
             Some((_, med)) => (format!("{med:.3}"), format!("{:.2}", med / r.warm_median_s)),
             None => ("-".into(), "-".into()),
         };
+        let cold = cold_s.map_or("-".into(), |c| format!("{c:.1}"));
         println!(
-            "{:>6} {:>8} {:>11.3} {:>9.2} {:>7.0}% {:>12} {:>9} {:>10}",
+            "{:>6} {:>8} {:>11.3} {:>9.2} {:>7.0}% {:>12} {:>9} {:>10} {:>8}",
             config,
             format!("{h}x{w}"),
             r.warm_median_s,
@@ -320,7 +370,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
             100.0 * rate / ceiling,
             ts,
             ratio,
-            r.pipelines
+            r.pipelines,
+            cold
         );
     }
     Ok(())

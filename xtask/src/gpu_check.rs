@@ -391,10 +391,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
             )?;
             let _ = std::fs::remove_dir_all(&cache);
             log.line(&format!(
-                "cold start {config} {h}x{w}, empty shader caches: process {:.2} s = context+weights {:.2} + pipelines/buffers {:.2} + first inference {:.2}",
-                v[0], v[1], v[2], v[3]
+                "cold start {config} {h}x{w}, empty shader caches: {}",
+                v.describe()
             ));
-            Some(v[0])
+            Some(v.wall)
         } else {
             None
         };
