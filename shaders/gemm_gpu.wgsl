@@ -1,6 +1,14 @@
-// C[M,N] = epilogue(A[M,K] · B[K,N]) for real GPUs: 64x64 tiles of C per workgroup, 16-deep
-// K slices staged in workgroup memory, each of the 256 invocations owning a 4x4 block.
-// Any M, N, K: loads outside the matrices read zero.
+// C[M,N] = epilogue(A[M,K] · B[K,N]) for real GPUs. A workgroup of 16x16 invocations computes a
+// BM x BN tile of C (BM = 16·TM, BN = 16·TN); each invocation a TM x TN block held in registers
+// as vec4s of four columns. K runs in slices of BK, each staged in workgroup memory, twice over
+// (double buffer): while one slice is multiplied, the next is read from global memory into
+// registers and stored into the other half, so a slice costs one barrier. Invocation (tx, ty)
+// owns rows g·64 + 4·ty + (0..3) for g < TM/4 and columns h·64 + 4·tx + (0..3) for h < TN/4:
+// its workgroup-memory reads are vec4s that neighbouring invocations take side by side.
+// Defines: TM4 = TM/4 and TN4 = TN/4 (TM, TN 4 or 8: the tile is chosen per problem size,
+// `GpuTile::for_problem` in src/ops/gemm.rs). Any M, N, K:
+// loads outside the matrices read zero. B is read as vec4 (its row stride is a multiple of 16
+// and its padding columns are zero).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
 // RESAMPLE (with IM2COL): through a bilinear resize of the input.
 #import epilogue
@@ -8,12 +16,28 @@
 #import im2col
 #endif
 
+const TM: u32 = ${TM4}u * 4u;
+const TN: u32 = ${TN4}u * 4u;
+const BM: u32 = 16u * TM;
+const BN: u32 = 16u * TN;
+const BK: u32 = 8u;
+// One slice of A in workgroup memory: BK rows of BM values (A transposed), as vec4s of four rows.
+const A4: u32 = BK * BM / 4u;
+// One slice of B: BK rows of BN values, as vec4s of four columns.
+const B4: u32 = BK * BN / 4u;
+// Values of A and vec4s of B that each invocation moves per slice.
+const A_PER: u32 = BK * BM / 256u;
+const B_PER: u32 = (B4 + 255u) / 256u;
+
 @group(0) @binding(1) var<storage, read> a: array<f32>;
-@group(0) @binding(2) var<storage, read> b: array<f32>;
+@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> c: array<f32>;
 
-var<workgroup> a_tile: array<array<f32, 64>, 16>;
-var<workgroup> b_tile: array<array<f32, 64>, 16>;
+var<workgroup> a_tile: array<vec4<f32>, 2u * A4>;
+var<workgroup> b_tile: array<vec4<f32>, 2u * B4>;
+// The next slice, between its global read and its store into workgroup memory.
+var<private> a_next: array<f32, A_PER>;
+var<private> b_next: array<vec4<f32>, B_PER>;
 
 // The depth of the GEMM: every tap's channels for a convolution.
 fn k_total() -> u32 {
@@ -54,62 +78,117 @@ fn b_row(kk: u32) -> u32 {
 #endif
 }
 
+// Reads the slice starting at depth k0 of the tile at (row0, col0) into a_next and b_next.
+// Consecutive invocations read consecutive depths of one row of A and consecutive vec4s of one
+// row of B.
+fn read_slice(lin: u32, row0: u32, col0: u32, k0: u32, kt: u32) {
+    for (var i = 0u; i < A_PER; i++) {
+        let e = lin + 256u * i;
+        let row = row0 + e / BK;
+        let kk = k0 + e % BK;
+        var v = 0.0;
+        if (row < p.m && kk < kt) {
+            v = load_a(row, kk);
+        }
+        a_next[i] = v;
+    }
+    let ldb4 = p.ldb / 4u;
+    for (var i = 0u; i < B_PER; i++) {
+        let e = lin + 256u * i;
+        let kk = k0 + e / (BN / 4u);
+        let c4 = col0 / 4u + e % (BN / 4u);
+        var w = vec4<f32>(0.0);
+        if (e < B4 && kk < kt && c4 < ldb4) {
+            w = b[b_row(kk) * ldb4 + c4];
+        }
+        b_next[i] = w;
+    }
+}
+
+// Stores a_next and b_next into half `half` of the workgroup tiles.
+fn store_slice(lin: u32, half: u32) {
+    for (var i = 0u; i < A_PER; i++) {
+        let e = lin + 256u * i;
+        let r = e / BK;
+        a_tile[half * A4 + (e % BK) * (BM / 4u) + r / 4u][r % 4u] = a_next[i];
+    }
+    for (var i = 0u; i < B_PER; i++) {
+        let e = lin + 256u * i;
+        if (e < B4) {
+            b_tile[half * B4 + e] = b_next[i];
+        }
+    }
+}
+
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let row0 = wid.y * 64u;
-    let col0 = wid.x * 64u;
+    let row0 = wid.y * BM;
+    let col0 = wid.x * BN;
     let lin = lid.y * 16u + lid.x;
     let kt = k_total();
-    var acc: array<array<f32, 4>, 4>;
-    for (var k0 = 0u; k0 < kt; k0 += 16u) {
-        for (var i = 0u; i < 4u; i++) {
-            let e = lin + 256u * i;
-            let r = e / 16u;
-            let kk = e % 16u;
-            let gr = row0 + r;
-            let gk = k0 + kk;
-            var v = 0.0;
-            if (gr < p.m && gk < kt) {
-                v = load_a(gr, gk);
-            }
-            a_tile[kk][r] = v;
-            let bk = e / 64u;
-            let bc = e % 64u;
-            let gbk = k0 + bk;
-            let gc = col0 + bc;
-            var w = 0.0;
-            if (gbk < kt && gc < p.n) {
-                w = b[b_row(gbk) * p.ldb + gc];
-            }
-            b_tile[bk][bc] = w;
+    let slices = (kt + BK - 1u) / BK;
+    // acc_G_I_H: row G·64 + 4·ty + I, columns H·64 + 4·tx + (0..3). Unrolled by the preprocessor,
+    // so that no compiler has to keep an indexed array in registers.
+#for G in 0..TM4
+#for I in 0..4
+#for H in 0..TN4
+    var acc${G}_${I}_${H} = vec4<f32>(0.0);
+#endfor
+#endfor
+#endfor
+    read_slice(lin, row0, col0, 0u, kt);
+    store_slice(lin, 0u);
+    workgroupBarrier();
+    for (var s = 0u; s < slices; s++) {
+        let half = s % 2u;
+        let more = s + 1u < slices;
+        if (more) {
+            read_slice(lin, row0, col0, (s + 1u) * BK, kt);
         }
-        workgroupBarrier();
-        for (var kk = 0u; kk < 16u; kk++) {
-            var av: array<f32, 4>;
-            var bv: array<f32, 4>;
-            for (var i = 0u; i < 4u; i++) {
-                av[i] = a_tile[kk][lid.y * 4u + i];
-                bv[i] = b_tile[kk][lid.x * 4u + i];
-            }
-            for (var i = 0u; i < 4u; i++) {
-                for (var j = 0u; j < 4u; j++) {
-                    acc[i][j] += av[i] * bv[j];
-                }
-            }
+        for (var kk = 0u; kk < BK; kk++) {
+            let ai = half * A4 + kk * (BM / 4u) + lid.y;
+            let bi = half * B4 + kk * (BN / 4u) + lid.x;
+#for G in 0..TM4
+            let a${G} = a_tile[ai + ${G}u * 16u];
+#endfor
+#for H in 0..TN4
+            let b${H} = b_tile[bi + ${H}u * 16u];
+#endfor
+#for G in 0..TM4
+#for I in 0..4
+#for H in 0..TN4
+            acc${G}_${I}_${H} += a${G}[${I}] * b${H};
+#endfor
+#endfor
+#endfor
+        }
+        if (more) {
+            store_slice(lin, 1u - half);
         }
         workgroupBarrier();
     }
-    for (var i = 0u; i < 4u; i++) {
-        let row = row0 + lid.y * 4u + i;
-        for (var j = 0u; j < 4u; j++) {
-            let col = col0 + lid.x * 4u + j;
-            if (row < p.m && col < p.n) {
-                var x = acc[i][j];
-                if (p.accum != 0u) {
-                    x += c[row * p.n + col];
-                }
-                c[row * p.n + col] = epilogue(x, row, col);
+#for G in 0..TM4
+#for I in 0..4
+#for H in 0..TN4
+    store4(row0 + ${G}u * 64u + lid.y * 4u + ${I}u, col0 + ${H}u * 64u + lid.x * 4u, acc${G}_${I}_${H});
+#endfor
+#endfor
+#endfor
+}
+
+// C[row, col..col + 4] = epilogue(v (+ C's value when accumulating)), for the entries inside C.
+fn store4(row: u32, col: u32, v: vec4<f32>) {
+    if (row >= p.m) {
+        return;
+    }
+    for (var j = 0u; j < 4u; j++) {
+        if (col + j < p.n) {
+            let i = row * p.n + col + j;
+            var x = v[j];
+            if (p.accum != 0u) {
+                x += c[i];
             }
+            c[i] = epilogue(x, row, col + j);
         }
     }
 }

@@ -118,6 +118,25 @@ fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
             residual: false,
         },
     ];
+    if profile == KernelProfile::Gpu {
+        // C large enough for the GPU kernel's 128×128 and 128×64 tiles (the cases above get
+        // 64×64), with a depth that ends inside a slice.
+        for (m, n, tile) in [
+            (size(&mut r, 1536, 1600), size(&mut r, 1408, 1450), (8, 8)),
+            (size(&mut r, 1100, 1150), size(&mut r, 900, 1000), (8, 4)),
+        ] {
+            let t = gemm::GpuTile::for_problem(m, n);
+            assert_eq!((t.tm, t.tn), tile, "{m}x{n} picks another tile");
+            cases.push(GemmCase {
+                m,
+                k: size(&mut r, 2, 6) * 4 + 1,
+                n,
+                bias: true,
+                gelu: true,
+                residual: true,
+            });
+        }
+    }
     if profile == KernelProfile::Cpu {
         // A long K (Swin-T fc2 is 1536 deep) checks accumulation.
         cases.push(GemmCase {

@@ -496,6 +496,7 @@ pub fn conv2d_cat(
             },
             avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
             cvec4: n % 4 == 0,
+            tile: gemm::GpuTile::for_problem(m, n),
         };
         let (bias, residual) = if last {
             (w.bias, spec.residual)

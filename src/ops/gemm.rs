@@ -7,7 +7,9 @@
 //!   conv, a matrix being a 1×1 conv over an `M × 1` grid ([`GemmParams::new`]), so Linear
 //!   layers and convs share one compiled body, and it has no resampling A-read
 //!   ([`fuses_resample`]): lavapipe compiles each body for tens of seconds (notes/cold-start.md);
-//! - [`KernelProfile::Gpu`]: 64×64 workgroup tiles staged in workgroup memory (`shaders/gemm_gpu.wgsl`).
+//! - [`KernelProfile::Gpu`]: 128×128, 128×64 or 64×64 workgroup tiles ([`GpuTile::for_problem`]),
+//!   each invocation an 8×8, 8×4 or 4×4 block of C in registers, K in double-buffered slices of
+//!   workgroup memory read as vec4 (`shaders/gemm_gpu.wgsl`, `notes/gpu-kernels.md`).
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
@@ -158,6 +160,53 @@ pub enum AMode {
     Resample,
 }
 
+/// The GPU kernel's tile: rows × columns of C per invocation (`TM × TN`; the workgroup of 16×16
+/// invocations covers `16·TM × 16·TN`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct GpuTile {
+    /// Rows per invocation (4 or 8).
+    pub tm: u32,
+    /// Columns per invocation (4 or 8).
+    pub tn: u32,
+}
+
+impl GpuTile {
+    /// Every tile the GPU kernel is compiled for, largest first.
+    pub const ALL: [GpuTile; 3] = [
+        GpuTile { tm: 8, tn: 8 },
+        GpuTile { tm: 8, tn: 4 },
+        GpuTile { tm: 4, tn: 4 },
+    ];
+
+    /// The largest tile whose grid over C (`m × n`) still has [`GPU_MIN_WORKGROUPS`]
+    /// workgroups, else the smallest: a large tile re-reads A and B less, but a grid of few
+    /// workgroups leaves most of a GPU's multiprocessors idle.
+    pub fn for_problem(m: usize, n: usize) -> GpuTile {
+        GpuTile::ALL
+            .into_iter()
+            .find(|t| t.workgroups(m, n) >= GPU_MIN_WORKGROUPS)
+            .unwrap_or(GpuTile { tm: 4, tn: 4 })
+    }
+
+    /// Rows of C per workgroup.
+    pub fn rows(self) -> usize {
+        16 * self.tm as usize
+    }
+
+    /// Columns of C per workgroup.
+    pub fn cols(self) -> usize {
+        16 * self.tn as usize
+    }
+
+    fn workgroups(self, m: usize, n: usize) -> usize {
+        m.div_ceil(self.rows()) * n.div_ceil(self.cols())
+    }
+}
+
+/// Workgroups a GEMM's grid must have for [`GpuTile::for_problem`] to pick a larger tile: one per
+/// multiprocessor of an H100 (132) rounded down to 128 (no GPU was measured to tune it yet).
+pub const GPU_MIN_WORKGROUPS: usize = 128;
+
 /// One GEMM kernel variant: everything that goes into its defines. The epilogue is not part of
 /// it: it travels in the parameters ([`GemmParams`]), so that every epilogue shares one compiled
 /// body.
@@ -170,11 +219,13 @@ pub struct Variant {
     pub avec4: bool,
     /// C (and the residual) written as vec4 (CPU profile; N a multiple of 4).
     pub cvec4: bool,
+    /// The GPU profile's tile ([`GpuTile::for_problem`] of C's shape).
+    pub tile: GpuTile,
 }
 
 impl Variant {
     /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile;
-    /// the A mode by the CPU profile, whose one body reads every A as a conv).
+    /// the A mode and the tile by the CPU profile, whose one body reads every A as a conv).
     ///
     /// # Panics
     /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it: the graph
@@ -194,7 +245,9 @@ impl Variant {
             }
             KernelProfile::Gpu => {
                 d.flag_if("IM2COL", self.a != AMode::Matrix)
-                    .flag_if("RESAMPLE", self.a == AMode::Resample);
+                    .flag_if("RESAMPLE", self.a == AMode::Resample)
+                    .set("TM4", self.tile.tm / 4)
+                    .set("TN4", self.tile.tn / 4);
                 KernelKey::new("gemm_gpu", d)
             }
         }
@@ -338,7 +391,10 @@ pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
             let cb = col_blocks(n);
             [groups(n, 16 * cb), groups(m, 16 / cb * CPU_TM), 1]
         }
-        KernelProfile::Gpu => [groups(n, 64), groups(m, 64), 1],
+        KernelProfile::Gpu => {
+            let t = GpuTile::for_problem(m, n);
+            [groups(n, t.cols()), groups(m, t.rows()), 1]
+        }
     }
 }
 
@@ -357,21 +413,33 @@ pub fn bind_epilogue(
 
 /// Every variant, for validation: all A modes (one for the CPU profile) and vec4 flags.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let (modes, vec_flags): (&[AMode], &[(bool, bool)]) = match profile {
+    let (modes, vec_flags, tiles): (&[AMode], &[(bool, bool)], &[GpuTile]) = match profile {
         KernelProfile::Cpu => (
             &[AMode::Im2col],
             &[(false, false), (false, true), (true, false), (true, true)],
+            // The tile is the GPU kernel's: one entry, ignored by the CPU key.
+            &GpuTile::ALL[..1],
         ),
         KernelProfile::Gpu => (
             &[AMode::Matrix, AMode::Im2col, AMode::Resample],
             &[(false, false)],
+            &GpuTile::ALL,
         ),
     };
     let mut v = Vec::new();
     for &a in modes {
-        for &(avec4, cvec4) in vec_flags {
+        for (&(avec4, cvec4), &tile) in vec_flags
+            .iter()
+            .flat_map(|f| tiles.iter().map(move |t| (f, t)))
+        {
             v.push(KernelVariant {
-                key: Variant { a, avec4, cvec4 }.key(profile),
+                key: Variant {
+                    a,
+                    avec4,
+                    cvec4,
+                    tile,
+                }
+                .key(profile),
                 interface: KernelInterface::new::<GemmParams>(&[
                     slot::A,
                     slot::B,
@@ -421,6 +489,7 @@ pub fn linear(
         a: AMode::Matrix,
         avec4: k.is_multiple_of(4),
         cvec4: w.n.is_multiple_of(4),
+        tile: GpuTile::for_problem(m, w.n),
     }
     .key(profile);
     let params =
