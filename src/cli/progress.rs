@@ -67,7 +67,7 @@ pub fn warm_up_with_notice(completer: &DepthCompleter) -> dcirnet::Result<()> {
             eprintln!(
                 "dcirnet: the GPU driver is compiling dcirnet's {} kernels for {adapter}. This \
                  happens once per machine and driver version (the driver caches the result); \
-                 on a CPU adapter it takes a minute or more",
+                 on a 2-core CPU adapter it takes about a minute",
                 s.total
             );
             let b = bar(s.total, "GPU kernels compiled");
