@@ -8,6 +8,9 @@
 // - outputs go straight back to each query's original token (window reverse, un-shift, crop).
 // q must come pre-scaled by head_dim^-0.5 (folded into the qkv weights at load).
 // One invocation per (window, head, query). Define HD: head dimension (a multiple of 4).
+// WORKGROUP_KV (the GPU profile): one workgroup per (window, head) first copies the window's 49
+// keys and values (b_k, b_v for padded tokens) into workgroup memory, so that each is read from
+// global memory once instead of once per query; the arithmetic is the same, in the same order.
 #import grid
 
 struct Params {
@@ -34,6 +37,12 @@ struct Params {
 const WS: u32 = 7u;
 const NONE: u32 = 0xffffffffu;
 
+#ifdef WORKGROUP_KV
+// The window's keys and values: token j of the window, vec4 d of the head at j·HD4 + d.
+var<workgroup> k_win: array<vec4<f32>, 49u * ${HD4}u>;
+var<workgroup> v_win: array<vec4<f32>, 49u * ${HD4}u>;
+#endif
+
 // Region label of a rolled-grid coordinate for the shift mask (docs/design.md#window-attention).
 fn label(r: u32, n: u32) -> u32 {
     return select(select(2u, 1u, r < n - p.shift), 0u, r < n - WS);
@@ -48,6 +57,18 @@ fn token_at(rr: u32, cc: u32) -> u32 {
 
 @compute @workgroup_size(64, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let c4 = p.c / 4u;
+    let row4 = 3u * c4;
+#ifdef WORKGROUP_KV
+    // Workgroup (window, head); invocations 0..48 are its queries. `total` counts workgroups.
+    let group = linear_group(wid, nwg);
+    if (group >= p.total) {
+        return;
+    }
+    let qi = lid.x;
+    let head = group % p.heads;
+    let win = group / p.heads;
+#else
     let inv = linear_group(wid, nwg) * 64u + lid.x;
     if (inv >= p.total) {
         return;
@@ -55,27 +76,46 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let qi = inv % 49u;
     let head = (inv / 49u) % p.heads;
     let win = inv / (49u * p.heads);
+#endif
     let wcols = p.wp / WS;
     let wr = (win / wcols) * WS;
     let wc = (win % wcols) * WS;
+    let hofs = head * (${HD}u / 4u);
+#ifdef WORKGROUP_KV
+    for (var e = lid.x; e < 49u * ${HD4}u; e += 64u) {
+        let j = e / ${HD4}u;
+        let d = hofs + e % ${HD4}u;
+        let ktok = token_at(wr + j / WS, wc + j % WS);
+        if (ktok != NONE) {
+            k_win[e] = qkv[ktok * row4 + c4 + d];
+            v_win[e] = qkv[ktok * row4 + 2u * c4 + d];
+        } else {
+            k_win[e] = qkv_bias[c4 + d];
+            v_win[e] = qkv_bias[2u * c4 + d];
+        }
+    }
+    workgroupBarrier();
+    if (qi >= 49u) {
+        return;
+    }
+#endif
     let qy = qi / WS;
     let qx = qi % WS;
     let qtok = token_at(wr + qy, wc + qx);
     if (qtok == NONE) {
         return;
     }
-    let c4 = p.c / 4u;
-    let row4 = 3u * c4;
-    let hofs = head * (${HD}u / 4u);
     let qbase = qtok * row4 + hofs;
 #for D in 0..HD4
     let q${D} = qkv[qbase + ${D}u];
 #endfor
+#ifndef WORKGROUP_KV
     // Score of a padded key (k = b_k), the same for every padded key.
     var pad_score = 0.0;
 #for D in 0..HD4
     pad_score += dot(q${D}, qkv_bias[c4 + hofs + ${D}u]);
 #endfor
+#endif
     let masked = p.shift > 0u;
     let qreg = label(wr + qy, p.hp) * 3u + label(wc + qx, p.wp);
     var s: array<f32, 49>;
@@ -83,6 +123,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     for (var j = 0u; j < 49u; j++) {
         let ky = j / WS;
         let kx = j % WS;
+#ifdef WORKGROUP_KV
+        var score = 0.0;
+#for D in 0..HD4
+        score += dot(q${D}, k_win[j * ${HD4}u + ${D}u]);
+#endfor
+#else
         let ktok = token_at(wr + ky, wc + kx);
         var score = pad_score;
         if (ktok != NONE) {
@@ -92,6 +138,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             score += dot(q${D}, qkv[kb + ${D}u]);
 #endfor
         }
+#endif
         score += rpb[((qy + 6u - ky) * 13u + (qx + 6u - kx)) * p.heads + head];
         if (masked && label(wr + ky, p.hp) * 3u + label(wc + kx, p.wp) != qreg) {
             score -= 100.0;
@@ -106,6 +153,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     for (var j = 0u; j < 49u; j++) {
         let e = exp(s[j] - mx);
         sum += e;
+#ifdef WORKGROUP_KV
+#for D in 0..HD4
+        o${D} += e * v_win[j * ${HD4}u + ${D}u];
+#endfor
+#else
         let ktok = token_at(wr + j / WS, wc + j % WS);
         if (ktok != NONE) {
             let vb = ktok * row4 + 2u * c4 + hofs;
@@ -117,6 +169,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             o${D} += e * qkv_bias[2u * c4 + hofs + ${D}u];
 #endfor
         }
+#endif
     }
     let inv_sum = 1.0 / sum;
     let obase = qtok * c4 + hofs;

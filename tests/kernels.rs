@@ -222,14 +222,13 @@ fn add_matches_reference() {
 
 fn check_attention(
     profile: KernelProfile,
-    h: usize,
-    w: usize,
-    heads: usize,
+    (h, w): (usize, usize),
+    (heads, head_dim): (usize, usize),
     shift: usize,
     salt: u64,
 ) {
     let mut r = rng(salt);
-    let c = heads * 32;
+    let c = heads * head_dim;
     let qkv = values(&mut r, h * w * 3 * c, 1.0);
     let bias = values(&mut r, 3 * c, 1.0);
     let table = values(&mut r, 169 * heads, 2.0);
@@ -261,12 +260,12 @@ fn check_attention(
         &got,
         &want,
         TOL,
-        &format!("{profile} attention {h}x{w} heads={heads} shift={shift}"),
+        &format!("{profile} attention {h}x{w} heads={heads}x{head_dim} shift={shift}"),
     );
 }
 
 #[test]
-fn window_attention_matches_reference() {
+fn window_attention_matches_reference_in_both_profiles() {
     let mut r = rng(500);
     // Grids that pad (Hp > h), exact multiples of 7, a single window, and one smaller than a window.
     let grids = [
@@ -277,10 +276,15 @@ fn window_attention_matches_reference() {
         (1, 1),
         (15, 20),
     ];
-    for (i, &(h, w)) in grids.iter().enumerate() {
-        for shift in [0, 3] {
-            let heads = 1 + (i % 3);
-            check_attention(KernelProfile::Cpu, h, w, heads, shift, 510 + i as u64);
+    for profile in KernelProfile::ALL {
+        for (i, &(h, w)) in grids.iter().enumerate() {
+            for shift in [0, 3] {
+                let heads = 1 + (i % 3);
+                // Both head dimensions the kernel is compiled for.
+                let head_dim = if (i + shift) % 2 == 0 { 32 } else { 16 };
+                let salt = 510 + 10 * profile as u64 + i as u64;
+                check_attention(profile, (h, w), (heads, head_dim), shift, salt);
+            }
         }
     }
 }

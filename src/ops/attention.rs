@@ -1,5 +1,8 @@
-//! Fused (shifted) window attention of Swin blocks: see `shaders/window_attention.wgsl`.
+//! Fused (shifted) window attention of Swin blocks: see `shaders/window_attention.wgsl`. The CPU
+//! profile runs one invocation per query reading K and V directly; the GPU profile one workgroup
+//! per (window, head) with the window's K and V in workgroup memory (`WORKGROUP_KV`).
 
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
@@ -56,7 +59,8 @@ pub struct WindowAttentionParams {
     pub heads: u32,
     /// Cyclic shift.
     pub shift: u32,
-    /// Invocations: windows × heads × window tokens.
+    /// CPU profile: invocations, windows × heads × window tokens. GPU profile: workgroups,
+    /// windows × heads.
     pub total: u32,
 }
 
@@ -73,17 +77,19 @@ pub mod slot {
     pub const OUT: Slot = Slot::write(5);
 }
 
-fn kernel(head_dim: usize) -> KernelKey {
+fn kernel(head_dim: usize, profile: KernelProfile) -> KernelKey {
     let mut d = Defines::new();
     d.set("HD", head_dim as u32)
-        .set("HD4", (head_dim / 4) as u32);
+        .set("HD4", (head_dim / 4) as u32)
+        .flag_if("WORKGROUP_KV", profile == KernelProfile::Gpu);
     KernelKey::new("window_attention", d)
 }
 
 /// Every variant, for validation (Swin-T and the tiny configuration use head_dim 32).
 pub fn variants() -> Vec<KernelVariant> {
-    [kernel(32), kernel(16)]
+    KernelProfile::ALL
         .into_iter()
+        .flat_map(|profile| [kernel(32, profile), kernel(16, profile)])
         .map(|key| KernelVariant {
             key,
             interface: KernelInterface::new::<WindowAttentionParams>(&[
@@ -136,8 +142,15 @@ pub fn window_attention(
     }
     let head_dim = c / heads;
     let out = g.tensor(label, &[h * w, c], Layout::Hwc);
-    let total = grid_.windows() * heads * WINDOW * WINDOW;
-    let d = Dispatch::new(kernel(head_dim), grid(groups(total, 64)))
+    let profile = g.profile();
+    let (total, workgroups) = match profile {
+        KernelProfile::Cpu => {
+            let total = grid_.windows() * heads * WINDOW * WINDOW;
+            (total, groups(total, 64))
+        }
+        KernelProfile::Gpu => (grid_.windows() * heads, (grid_.windows() * heads) as u32),
+    };
+    let d = Dispatch::new(kernel(head_dim, profile), grid(workgroups))
         .params(&WindowAttentionParams {
             h: h as u32,
             w: w as u32,
