@@ -1,7 +1,9 @@
 // LayerNorm over the last axis: y = (x - mean) / sqrt(var + eps) * gamma + beta, with the biased
-// variance of the centred values (two passes, a fixed reduction order, so runs are bit-identical).
-// Default: one invocation per row (CPU adapters). COOPERATIVE: one 64-invocation workgroup per
-// row with a tree reduction in workgroup memory (GPUs). VEC4: rows read as vec4 (C % 4 == 0).
+// variance of the centred values (two passes, a fixed reduction order, so runs on one device are
+// bit-identical). Default: one invocation per row (CPU adapters). COOPERATIVE: one 64-invocation
+// workgroup per row with a tree reduction in workgroup memory (GPUs); with SUBGROUP (devices with
+// subgroups) each subgroup reduces its lanes with subgroupAdd and one barrier joins the subgroups'
+// sums, instead of six barriers of the tree. VEC4: rows read as vec4 (C % 4 == 0).
 // NOAFFINE: no γ and β (they are folded into the Linear that follows).
 #import grid
 
@@ -70,6 +72,32 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #else
 var<workgroup> partial: array<f32, 64>;
 
+#ifdef SUBGROUP
+// The invocation's subgroup, its lane in it, and the workgroup's number of subgroups.
+struct Lanes {
+    subgroup: u32,
+    lane: u32,
+    subgroups: u32,
+}
+
+var<private> lanes_of: Lanes;
+
+// Sums `v` over the workgroup: each subgroup's sum, then those in subgroup order; every
+// invocation gets the total.
+fn workgroup_sum(v: f32, t: u32) -> f32 {
+    let s = subgroupAdd(v);
+    if (lanes_of.lane == 0u) {
+        partial[lanes_of.subgroup] = s;
+    }
+    workgroupBarrier();
+    var total = 0.0;
+    for (var i = 0u; i < lanes_of.subgroups; i++) {
+        total += partial[i];
+    }
+    workgroupBarrier();
+    return total;
+}
+#else
 // Sums `v` over the workgroup in a fixed tree order; every invocation gets the total.
 fn workgroup_sum(v: f32, t: u32) -> f32 {
     partial[t] = v;
@@ -84,9 +112,15 @@ fn workgroup_sum(v: f32, t: u32) -> f32 {
     workgroupBarrier();
     return total;
 }
+#endif
 
 @compute @workgroup_size(64, 1, 1)
+#ifdef SUBGROUP
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_id) sg: u32, @builtin(subgroup_invocation_id) lane: u32, @builtin(num_subgroups) nsg: u32) {
+    lanes_of = Lanes(sg, lane, nsg);
+#else
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+#endif
     let row = linear_group(wid, nwg);
     // Uniform control flow: the whole workgroup leaves together.
     if (row >= p.rows) {

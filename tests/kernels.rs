@@ -6,8 +6,8 @@
 
 mod common;
 
-use common::{assert_close, rng, run_poisoned, size, values};
-use dcirnet::graph::Graph;
+use common::{assert_close, ctx, rng, run_poisoned, size, values};
+use dcirnet::graph::{DeviceTraits, Graph};
 use dcirnet::ops::{elementwise, gemm, layernorm};
 use dcirnet::{cpu, KernelProfile};
 
@@ -165,7 +165,7 @@ fn gemm_gpu_profile_matches_reference() {
     }
 }
 
-fn check_layernorm(profile: KernelProfile, rows: usize, c: usize, salt: u64) {
+fn check_layernorm(profile: KernelProfile, subgroups: bool, rows: usize, c: usize, salt: u64) {
     let mut r = rng(salt);
     // An offset mean checks that the variance is taken about the mean (two-pass).
     let x: Vec<f32> = values(&mut r, rows * c, 2.0)
@@ -175,6 +175,10 @@ fn check_layernorm(profile: KernelProfile, rows: usize, c: usize, salt: u64) {
     let gamma = values(&mut r, c, 1.5);
     let beta = values(&mut r, c, 0.5);
     let mut g = Graph::new(profile);
+    g.set_device_traits(DeviceTraits {
+        subgroups,
+        ..DeviceTraits::of(ctx(profile).device())
+    });
     let tx = g.input("x", &[rows, c]);
     let w = layernorm::norm_weight(&mut g, "ln", &gamma, &beta).unwrap();
     let out = layernorm::layer_norm(&mut g, tx, &w, layernorm::EPS, "ln").unwrap();
@@ -185,22 +189,38 @@ fn check_layernorm(profile: KernelProfile, rows: usize, c: usize, salt: u64) {
         &got,
         &want,
         TOL,
-        &format!("{profile} layernorm rows={rows} c={c}"),
+        &format!("{profile} layernorm subgroups={subgroups} rows={rows} c={c}"),
     );
 }
 
 #[test]
 fn layernorm_matches_reference_in_both_profiles() {
-    for profile in KernelProfile::ALL {
+    // The GPU profile's subgroup reduction too, where the test device has subgroups (lavapipe
+    // has, with 8 lanes); the other variants everywhere.
+    let has_subgroups = DeviceTraits::of(ctx(KernelProfile::Gpu).device()).subgroups;
+    let mut runs = vec![(KernelProfile::Cpu, false), (KernelProfile::Gpu, false)];
+    if has_subgroups {
+        runs.push((KernelProfile::Gpu, true));
+    } else {
+        eprintln!("the test device has no subgroups: the SUBGROUP LayerNorm is not run");
+    }
+    for (profile, sub) in runs {
         let mut r = rng(300 + profile as u64);
-        check_layernorm(profile, size(&mut r, 1, 300), 4 * size(&mut r, 1, 200), 310);
         check_layernorm(
             profile,
+            sub,
+            size(&mut r, 1, 300),
+            4 * size(&mut r, 1, 200),
+            310,
+        );
+        check_layernorm(
+            profile,
+            sub,
             size(&mut r, 65, 300),
             4 * size(&mut r, 1, 50) + 3,
             311,
         );
-        check_layernorm(profile, 3136, 96, 312);
+        check_layernorm(profile, sub, 3136, 96, 312);
     }
 }
 

@@ -103,11 +103,14 @@ fn tiny_model_gpu_profile_matches_reference_126x224() {
 /// the graph was given (the device's, from the completer), else it reads the levels one by one.
 #[test]
 fn the_decoder_follows_the_graphs_binding_limit() {
-    use dcirnet::graph::{Graph, Layout, DEFAULT_BINDING_LIMIT};
+    use dcirnet::graph::{DeviceTraits, Graph, Layout, DEFAULT_BINDING_LIMIT};
     let net = DcirNet::from_store(golden::weights()).unwrap();
     let per_level = |limit: u64| {
         let mut g = Graph::new(KernelProfile::Cpu);
-        g.set_binding_limit(limit);
+        g.set_device_traits(DeviceTraits {
+            binding_limit: limit,
+            ..DeviceTraits::default()
+        });
         let rgb = g.input("rgb", &[240, 320, 3]);
         let depth = g.input("depth", &[240, 320, 1]);
         g.reshape(rgb, &[240, 320, 3], Layout::Hwc).unwrap();

@@ -4,7 +4,7 @@
 
 use dcirnet::completer::inference_graph;
 use dcirnet::context::BindingKind;
-use dcirnet::graph::DEFAULT_BINDING_LIMIT;
+use dcirnet::graph::{DeviceTraits, DEFAULT_BINDING_LIMIT};
 use dcirnet::model::{schema, DcirConfig, WeightStore};
 use dcirnet::shader::{shader_names, KernelKey, KernelVariant};
 use dcirnet::{CompleterOptions, DcirNet, KernelProfile};
@@ -149,9 +149,17 @@ fn the_networks_dispatch_only_listed_variants_with_their_interfaces() {
         let net = zero_weights(cfg);
         for profile in KernelProfile::ALL {
             for size in [(224, 224), (240, 320), (126, 224)] {
-                for limit in [DEFAULT_BINDING_LIMIT, 1 << 20] {
+                for (binding_limit, subgroups) in [
+                    (DEFAULT_BINDING_LIMIT, false),
+                    (1 << 20, false),
+                    (DEFAULT_BINDING_LIMIT, true),
+                ] {
                     let options = CompleterOptions::new(size.0, size.1);
-                    let g = inference_graph(&net, &options, profile, size, limit).unwrap();
+                    let traits = DeviceTraits {
+                        binding_limit,
+                        subgroups,
+                    };
+                    let g = inference_graph(&net, &options, profile, size, traits).unwrap();
                     for node in g.nodes() {
                         for d in &node.dispatches {
                             dispatched += 1;
@@ -195,7 +203,7 @@ fn a_graph_whose_kernel_passes_a_device_limit_is_refused_by_name() {
     let defaults = dcirnet::wgpu::Limits::default();
     for profile in KernelProfile::ALL {
         let g =
-            inference_graph(&net, &options, profile, (240, 320), DEFAULT_BINDING_LIMIT).unwrap();
+            inference_graph(&net, &options, profile, (240, 320), DeviceTraits::default()).unwrap();
         dcirnet::graph::check_limits(&g, &defaults).unwrap();
         let narrow = dcirnet::wgpu::Limits {
             max_storage_buffers_per_shader_stage: 2,

@@ -4,7 +4,9 @@
 
 use crate::context::{GpuContext, KernelProfile};
 use crate::error::{Error, Result};
-use crate::graph::{check_limits, Graph, Layout, PreparedGraph, TensorId, WarmUpEvent, WarmUpStep};
+use crate::graph::{
+    check_limits, DeviceTraits, Graph, Layout, PreparedGraph, TensorId, WarmUpEvent, WarmUpStep,
+};
 use crate::io::input::DepthRange;
 use crate::model::DcirNet;
 use crate::net_size::{self, NetSizeSource, SizeReduction};
@@ -216,30 +218,30 @@ struct Built {
 }
 
 /// The graph a [`DepthCompleter`] runs for `options` with the network at `net_size` and the
-/// kernels of `profile`, planned for storage bindings of at most `binding_limit` bytes, before
-/// it is prepared on a device: building it needs none. For listing what a run dispatches.
+/// kernels of `profile`, planned for a device with `traits`, before it is prepared on a
+/// device: building it needs none. For listing what a run dispatches.
 pub fn inference_graph(
     net: &DcirNet,
     options: &CompleterOptions,
     profile: KernelProfile,
     net_size: (usize, usize),
-    binding_limit: u64,
+    traits: DeviceTraits,
 ) -> Result<Graph> {
-    Ok(build(profile, net, options, net_size, binding_limit)?.graph)
+    Ok(build(profile, net, options, net_size, traits)?.graph)
 }
 
-/// The whole inference of `options.frame` frames with the network at `(h, w)`, planned for
-/// bindings of at most `binding_limit` bytes.
+/// The whole inference of `options.frame` frames with the network at `(h, w)`, planned for a
+/// device with `traits`.
 fn build(
     profile: KernelProfile,
     net: &DcirNet,
     options: &CompleterOptions,
     (h, w): (usize, usize),
-    binding_limit: u64,
+    traits: DeviceTraits,
 ) -> Result<Built> {
     let (fh, fw) = options.frame;
     let mut g = Graph::new(profile);
-    g.set_binding_limit(binding_limit);
+    g.set_device_traits(traits);
     g.set_stage("input");
     let rgb255 = g.input("rgb", &[fh * fw, 3]);
     let depth_in = g.input("depth_raw", &[fh * fw]);
@@ -375,14 +377,9 @@ impl DepthCompleter {
             )));
         }
         let limits = ctx.device().limits();
+        let traits = DeviceTraits::of(ctx.device());
         let (built, net_size, size_reduction) = net_size::fit(start, source, |size| {
-            let built = build(
-                ctx.profile(),
-                net,
-                options,
-                size,
-                limits.max_storage_buffer_binding_size,
-            )?;
+            let built = build(ctx.profile(), net, options, size, traits)?;
             check_limits(&built.graph, &limits)?;
             Ok(built)
         })?;

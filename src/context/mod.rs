@@ -228,9 +228,18 @@ impl GpuContext {
             })
     }
 
-    /// Features that dcirnet uses when the adapter has them (timestamps for profiling).
+    /// Features that dcirnet uses when the adapter has them (timestamps for profiling; natively,
+    /// subgroup operations for the GPU profile's reductions).
     pub fn optional_features() -> wgpu::Features {
-        wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS
+        let timestamps =
+            wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
+        // Not in the browser: WGSL there needs an `enable subgroups;` directive, which the
+        // naga of wgpu 30 refuses to parse ("not yet supported").
+        if cfg!(target_arch = "wasm32") {
+            timestamps
+        } else {
+            timestamps | wgpu::Features::SUBGROUP
+        }
     }
 
     /// The device.

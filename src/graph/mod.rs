@@ -54,12 +54,43 @@ pub struct Graph {
     tensors: Vec<TensorInfo>,
     nodes: Vec<Node>,
     stage: String,
-    binding_limit: u64,
+    device: DeviceTraits,
 }
 
 /// WebGPU's default `max_storage_buffer_binding_size` (128 MiB, lavapipe's too): the binding
 /// limit a [`Graph`] plans for until it is told the device's.
 pub const DEFAULT_BINDING_LIMIT: u64 = 128 << 20;
+
+/// What ops may choose their kernels by, of the device a graph will run on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DeviceTraits {
+    /// The largest storage binding (`max_storage_buffer_binding_size`): ops that can trade
+    /// memory for speed, such as the decoder's concatenation, choose by it.
+    pub binding_limit: u64,
+    /// Whether the device has [`wgpu::Features::SUBGROUP`] (the GPU profile's reductions then
+    /// use subgroup operations).
+    pub subgroups: bool,
+}
+
+impl Default for DeviceTraits {
+    /// [`DEFAULT_BINDING_LIMIT`], no subgroups: what every WebGPU device offers.
+    fn default() -> Self {
+        DeviceTraits {
+            binding_limit: DEFAULT_BINDING_LIMIT,
+            subgroups: false,
+        }
+    }
+}
+
+impl DeviceTraits {
+    /// The traits of `device`, as it was created (features it was not asked for are off).
+    pub fn of(device: &wgpu::Device) -> Self {
+        DeviceTraits {
+            binding_limit: device.limits().max_storage_buffer_binding_size,
+            subgroups: device.features().contains(wgpu::Features::SUBGROUP),
+        }
+    }
+}
 
 impl Graph {
     /// An empty graph whose ops will use kernels of `profile`.
@@ -69,20 +100,23 @@ impl Graph {
             tensors: Vec::new(),
             nodes: Vec::new(),
             stage: String::new(),
-            binding_limit: DEFAULT_BINDING_LIMIT,
+            device: DeviceTraits::default(),
         }
     }
 
-    /// Plans for a device that binds at most `bytes` per storage buffer (its
-    /// `max_storage_buffer_binding_size`): ops that can trade memory for speed, such as the
-    /// decoder's concatenation, choose by it.
-    pub fn set_binding_limit(&mut self, bytes: u64) {
-        self.binding_limit = bytes;
+    /// Plans for a device with `traits` (ops added afterwards choose by them).
+    pub fn set_device_traits(&mut self, traits: DeviceTraits) {
+        self.device = traits;
+    }
+
+    /// The device traits the graph plans for ([`DeviceTraits::default`] unless set).
+    pub fn device_traits(&self) -> DeviceTraits {
+        self.device
     }
 
     /// The largest storage binding the graph plans for ([`DEFAULT_BINDING_LIMIT`] unless set).
     pub fn binding_limit(&self) -> u64 {
-        self.binding_limit
+        self.device.binding_limit
     }
 
     /// The kernel profile ops should build for.

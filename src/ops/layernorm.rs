@@ -71,11 +71,14 @@ pub mod slot {
     pub const Y: Slot = Slot::write(5);
 }
 
-/// The kernel variant for rows of `c` channels; `affine` applies γ and β.
-pub fn kernel(profile: KernelProfile, c: usize, affine: bool) -> KernelKey {
+/// The kernel variant for rows of `c` channels; `affine` applies γ and β; `subgroups`: the
+/// device has subgroup operations (used by the GPU profile's reduction).
+pub fn kernel(profile: KernelProfile, c: usize, affine: bool, subgroups: bool) -> KernelKey {
+    let gpu = profile == KernelProfile::Gpu;
     let mut d = Defines::new();
     d.flag_if("VEC4", c.is_multiple_of(4))
-        .flag_if("COOPERATIVE", profile == KernelProfile::Gpu)
+        .flag_if("COOPERATIVE", gpu)
+        .flag_if(KernelKey::SUBGROUP, gpu && subgroups)
         .flag_if("NOAFFINE", !affine);
     KernelKey::new("layernorm", d)
 }
@@ -90,13 +93,19 @@ fn interface(affine: bool) -> KernelInterface {
 
 /// Every variant, for validation.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
+    let subgroups: &[bool] = match profile {
+        KernelProfile::Cpu => &[false],
+        KernelProfile::Gpu => &[false, true],
+    };
     let mut v = Vec::new();
-    for affine in [true, false] {
-        for c in [4, 3] {
-            v.push(KernelVariant {
-                key: kernel(profile, c, affine),
-                interface: interface(affine),
-            });
+    for &sub in subgroups {
+        for affine in [true, false] {
+            for c in [4, 3] {
+                v.push(KernelVariant {
+                    key: kernel(profile, c, affine, sub),
+                    interface: interface(affine),
+                });
+            }
         }
     }
     v
@@ -141,7 +150,8 @@ fn norm(
         KernelProfile::Cpu => grid(groups(rows, 64)),
         KernelProfile::Gpu => grid(rows as u32),
     };
-    let mut d = Dispatch::new(kernel(profile, c, w.is_some()), wg)
+    let subgroups = g.device_traits().subgroups;
+    let mut d = Dispatch::new(kernel(profile, c, w.is_some(), subgroups), wg)
         .params(&LayerNormParams {
             rows: rows as u32,
             c: c as u32,

@@ -86,16 +86,23 @@ impl KernelKey {
         preprocess(src, &snippet_source, &self.defines)
     }
 
-    /// Parses and validates the variant with naga, as the device will.
+    /// The flag of variants that use subgroup operations (they run only on devices with
+    /// `wgpu::Features::SUBGROUP`).
+    pub const SUBGROUP: &'static str = "SUBGROUP";
+
+    /// Parses and validates the variant with naga, as the device will: with the subgroup
+    /// capability for [`KernelKey::SUBGROUP`] variants, with none for the others.
     pub fn validate(&self) -> Result<naga::Module, String> {
         let text = self.wgsl()?;
         let module = naga::front::wgsl::parse_str(&text).map_err(|e| e.emit_to_string(&text))?;
-        naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::empty(),
-        )
-        .validate(&module)
-        .map_err(|e| e.emit_to_string(&text))?;
+        let capabilities = if self.defines.contains(Self::SUBGROUP) {
+            naga::valid::Capabilities::SUBGROUP
+        } else {
+            naga::valid::Capabilities::empty()
+        };
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
+            .validate(&module)
+            .map_err(|e| e.emit_to_string(&text))?;
         Ok(module)
     }
 
