@@ -3,7 +3,7 @@
 // bit-identical). Default: one invocation per row (CPU adapters). COOPERATIVE: one 64-invocation
 // workgroup per row with a tree reduction in workgroup memory (GPUs); with SUBGROUP (devices with
 // subgroups) each subgroup reduces its lanes with subgroupAdd and one barrier joins the subgroups'
-// sums, instead of six barriers of the tree. VEC4: rows read as vec4 (C % 4 == 0).
+// sums (two barriers a sum instead of the tree's eight). VEC4: rows read as vec4 (C % 4 == 0).
 // NOAFFINE: no γ and β (they are folded into the Linear that follows).
 #import grid
 
