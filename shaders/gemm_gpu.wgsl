@@ -6,7 +6,8 @@
 // owns rows g·64 + 4·ty + (0..3) for g < TM/4 and columns h·64 + 4·tx + (0..3) for h < TN/4:
 // its workgroup-memory reads are vec4s that neighbouring invocations take side by side.
 // Defines: TM4 = TM/4 and TN4 = TN/4 (TM, TN 4 or 8: the tile is chosen per problem size,
-// `GpuTile::for_problem` in src/ops/gemm.rs). Any M, N, K:
+// `GpuTile::for_problem` in src/ops/gemm.rs). Flag AVEC4: A read from global memory as vec4
+// along K (K, or the conv's channels, strides and offsets, multiples of 4). Any M, N, K:
 // loads outside the matrices read zero. B is read as vec4 (its row stride is a multiple of 16
 // and its padding columns are zero).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
@@ -25,18 +26,27 @@ const BK: u32 = 8u;
 const A4: u32 = BK * BM / 4u;
 // One slice of B: BK rows of BN values, as vec4s of four columns.
 const B4: u32 = BK * BN / 4u;
-// Values of A and vec4s of B that each invocation moves per slice.
-const A_PER: u32 = BK * BM / 256u;
+#ifdef AVEC4
+alias AV = vec4<f32>;
+const ALN: u32 = 4u;
+#else
+alias AV = f32;
+const ALN: u32 = 1u;
+#endif
+// A's slice in global reads (scalars, or vec4s along K with AVEC4), and how many of those and of
+// B's vec4s each invocation moves per slice.
+const A_READS: u32 = BK * BM / ALN;
+const A_PER: u32 = (A_READS + 255u) / 256u;
 const B_PER: u32 = (B4 + 255u) / 256u;
 
-@group(0) @binding(1) var<storage, read> a: array<f32>;
+@group(0) @binding(1) var<storage, read> a: array<AV>;
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> c: array<f32>;
 
 var<workgroup> a_tile: array<vec4<f32>, 2u * A4>;
 var<workgroup> b_tile: array<vec4<f32>, 2u * B4>;
 // The next slice, between its global read and its store into workgroup memory.
-var<private> a_next: array<f32, A_PER>;
+var<private> a_next: array<AV, A_PER>;
 var<private> b_next: array<vec4<f32>, B_PER>;
 
 // The depth of the GEMM: every tap's channels for a convolution.
@@ -48,13 +58,14 @@ fn k_total() -> u32 {
 #endif
 }
 
-// A[row, kk] for row < m and kk < k_total().
-fn load_a(row: u32, kk: u32) -> f32 {
+// A[row, kk] for row < m and kk < k_total() (with AVEC4: A[row, kk..kk + 4], kk a multiple of
+// 4, as are K and the conv's channel counts, strides and offsets, so the four share a tap).
+fn load_a(row: u32, kk: u32) -> AV {
 #ifdef IM2COL
     let tap = kk / p.k;
     let ci = kk - tap * p.k;
     let s = conv_source(conv_origin(row), tap_offset(tap));
-    let i = s.base + ci;
+    let i = s.base + ci / ALN;
 #ifdef RESAMPLE
     let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
     let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
@@ -62,9 +73,18 @@ fn load_a(row: u32, kk: u32) -> f32 {
 #else
     let v = a[i];
 #endif
-    return select(0.0, v, s.on);
+    return select(AV(0.0), v, s.on);
 #else
-    return a[row * p.k + kk];
+    return a[(row * p.k + kk) / ALN];
+#endif
+}
+
+// Value j of a global read of A.
+fn a_lane(v: AV, j: u32) -> f32 {
+#ifdef AVEC4
+    return v[j];
+#else
+    return v;
 #endif
 }
 
@@ -79,15 +99,15 @@ fn b_row(kk: u32) -> u32 {
 }
 
 // Reads the slice starting at depth k0 of the tile at (row0, col0) into a_next and b_next.
-// Consecutive invocations read consecutive depths of one row of A and consecutive vec4s of one
-// row of B.
+// Consecutive invocations read consecutive depths (or vec4s of depths) of one row of A and
+// consecutive vec4s of one row of B.
 fn read_slice(lin: u32, row0: u32, col0: u32, k0: u32, kt: u32) {
     for (var i = 0u; i < A_PER; i++) {
         let e = lin + 256u * i;
-        let row = row0 + e / BK;
-        let kk = k0 + e % BK;
-        var v = 0.0;
-        if (row < p.m && kk < kt) {
+        let row = row0 + e / (BK / ALN);
+        let kk = k0 + (e % (BK / ALN)) * ALN;
+        var v = AV(0.0);
+        if (e < A_READS && row < p.m && kk < kt) {
             v = load_a(row, kk);
         }
         a_next[i] = v;
@@ -109,8 +129,13 @@ fn read_slice(lin: u32, row0: u32, col0: u32, k0: u32, kt: u32) {
 fn store_slice(lin: u32, half: u32) {
     for (var i = 0u; i < A_PER; i++) {
         let e = lin + 256u * i;
-        let r = e / BK;
-        a_tile[half * A4 + (e % BK) * (BM / 4u) + r / 4u][r % 4u] = a_next[i];
+        if (e < A_READS) {
+            let r = e / (BK / ALN);
+            let k = (e % (BK / ALN)) * ALN;
+            for (var j = 0u; j < ALN; j++) {
+                a_tile[half * A4 + (k + j) * (BM / 4u) + r / 4u][r % 4u] = a_lane(a_next[i], j);
+            }
+        }
     }
     for (var i = 0u; i < B_PER; i++) {
         let e = lin + 256u * i;

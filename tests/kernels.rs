@@ -121,15 +121,28 @@ fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
     if profile == KernelProfile::Gpu {
         // C large enough for the GPU kernel's 128×128 and 128×64 tiles (the cases above get
         // 64×64), with a depth that ends inside a slice.
-        for (m, n, tile) in [
-            (size(&mut r, 1536, 1600), size(&mut r, 1408, 1450), (8, 8)),
-            (size(&mut r, 1100, 1150), size(&mut r, 900, 1000), (8, 4)),
+        // Both with K a multiple of 4 (A read as vec4) and not.
+        for (m, n, tile, extra) in [
+            (
+                size(&mut r, 1536, 1600),
+                size(&mut r, 1408, 1450),
+                (8, 8),
+                0,
+            ),
+            (
+                size(&mut r, 1536, 1600),
+                size(&mut r, 1408, 1450),
+                (8, 8),
+                1,
+            ),
+            (size(&mut r, 1100, 1150), size(&mut r, 900, 1000), (8, 4), 0),
+            (size(&mut r, 1100, 1150), size(&mut r, 900, 1000), (8, 4), 3),
         ] {
             let t = gemm::GpuTile::for_problem(m, n);
             assert_eq!((t.tm, t.tn), tile, "{m}x{n} picks another tile");
             cases.push(GemmCase {
                 m,
-                k: size(&mut r, 2, 6) * 4 + 1,
+                k: size(&mut r, 2, 6) * 4 + extra,
                 n,
                 bias: true,
                 gelu: true,

@@ -214,8 +214,8 @@ pub const GPU_MIN_WORKGROUPS: usize = 128;
 pub struct Variant {
     /// How A is read.
     pub a: AMode,
-    /// A read as vec4 along K (CPU profile; needs K, or the conv's channels, strides and
-    /// offsets, to be multiples of 4).
+    /// A read as vec4 along K (needs K, or the conv's channels, strides and offsets, to be
+    /// multiples of 4).
     pub avec4: bool,
     /// C (and the residual) written as vec4 (CPU profile; N a multiple of 4).
     pub cvec4: bool,
@@ -224,8 +224,8 @@ pub struct Variant {
 }
 
 impl Variant {
-    /// The kernel key of this variant in `profile` (vec4 flags are ignored by the GPU profile;
-    /// the A mode and the tile by the CPU profile, whose one body reads every A as a conv).
+    /// The kernel key of this variant in `profile` (`cvec4` is ignored by the GPU profile; the
+    /// A mode and the tile by the CPU profile, whose one body reads every A as a conv).
     ///
     /// # Panics
     /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it: the graph
@@ -244,7 +244,8 @@ impl Variant {
                 KernelKey::new("gemm_cpu", d)
             }
             KernelProfile::Gpu => {
-                d.flag_if("IM2COL", self.a != AMode::Matrix)
+                d.flag_if("AVEC4", self.avec4)
+                    .flag_if("IM2COL", self.a != AMode::Matrix)
                     .flag_if("RESAMPLE", self.a == AMode::Resample)
                     .set("TM4", self.tile.tm / 4)
                     .set("TN4", self.tile.tn / 4);
@@ -422,7 +423,7 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
         ),
         KernelProfile::Gpu => (
             &[AMode::Matrix, AMode::Im2col, AMode::Resample],
-            &[(false, false)],
+            &[(false, false), (true, false)],
             &GpuTile::ALL,
         ),
     };
