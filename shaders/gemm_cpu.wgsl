@@ -15,14 +15,6 @@
 #import epilogue
 #import im2col
 
-#ifdef AVEC4
-@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
-alias AV = vec4<f32>;
-#else
-@group(0) @binding(1) var<storage, read> a: array<f32>;
-alias AV = f32;
-#endif
-@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 #ifdef CVEC4
 @group(0) @binding(5) var<storage, read_write> c: array<vec4<f32>>;
 #else
@@ -44,11 +36,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     }
     let ldb4 = p.ldb / 4u;
     let cb = col0 / 4u;
-#ifdef AVEC4
-    let kq = p.k / 4u;
-#else
-    let kq = p.k;
-#endif
+    let kq = p.k / A_LANES;
     // Rows past M re-read the last row; their results are never stored.
 #for I in 0..TM
     let o${I} = conv_origin(min(row0 + ${I}u, p.m - 1u));

@@ -26,21 +26,12 @@ const BK: u32 = 8u;
 const A4: u32 = BK * BM / 4u;
 // One slice of B: BK rows of BN values, as vec4s of four columns.
 const B4: u32 = BK * BN / 4u;
-#ifdef AVEC4
-alias AV = vec4<f32>;
-const ALN: u32 = 4u;
-#else
-alias AV = f32;
-const ALN: u32 = 1u;
-#endif
 // A's slice in global reads (scalars, or vec4s along K with AVEC4), and how many of those and of
 // B's vec4s each invocation moves per slice.
-const A_READS: u32 = BK * BM / ALN;
+const A_READS: u32 = BK * BM / A_LANES;
 const A_PER: u32 = (A_READS + 255u) / 256u;
 const B_PER: u32 = (B4 + 255u) / 256u;
 
-@group(0) @binding(1) var<storage, read> a: array<AV>;
-@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> c: array<f32>;
 
 var<workgroup> a_tile: array<vec4<f32>, 2u * A4>;
@@ -65,7 +56,7 @@ fn load_a(row: u32, kk: u32) -> AV {
     let tap = kk / p.k;
     let ci = kk - tap * p.k;
     let s = conv_source(conv_origin(row), tap_offset(tap));
-    let i = s.base + ci / ALN;
+    let i = s.base + ci / A_LANES;
 #ifdef RESAMPLE
     let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
     let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
@@ -75,7 +66,7 @@ fn load_a(row: u32, kk: u32) -> AV {
 #endif
     return select(AV(0.0), v, s.on);
 #else
-    return a[(row * p.k + kk) / ALN];
+    return a[(row * p.k + kk) / A_LANES];
 #endif
 }
 
@@ -104,8 +95,8 @@ fn b_row(kk: u32) -> u32 {
 fn read_slice(lin: u32, row0: u32, col0: u32, k0: u32, kt: u32) {
     for (var i = 0u; i < A_PER; i++) {
         let e = lin + 256u * i;
-        let row = row0 + e / (BK / ALN);
-        let kk = k0 + (e % (BK / ALN)) * ALN;
+        let row = row0 + e / (BK / A_LANES);
+        let kk = k0 + (e % (BK / A_LANES)) * A_LANES;
         var v = AV(0.0);
         if (e < A_READS && row < p.m && kk < kt) {
             v = load_a(row, kk);
@@ -130,9 +121,9 @@ fn store_slice(lin: u32, half: u32) {
     for (var i = 0u; i < A_PER; i++) {
         let e = lin + 256u * i;
         if (e < A_READS) {
-            let r = e / (BK / ALN);
-            let k = (e % (BK / ALN)) * ALN;
-            for (var j = 0u; j < ALN; j++) {
+            let r = e / (BK / A_LANES);
+            let k = (e % (BK / A_LANES)) * A_LANES;
+            for (var j = 0u; j < A_LANES; j++) {
                 a_tile[half * A4 + (k + j) * (BM / 4u) + r / 4u][r % 4u] = a_lane(a_next[i], j);
             }
         }

@@ -34,11 +34,6 @@ fn tap_offset(tap: u32) -> vec2<i32> {
 }
 
 fn conv_source(origin: vec2<i32>, t: vec2<i32>) -> ASrc {
-#ifdef AVEC4
-    let lanes = 4u;
-#else
-    let lanes = 1u;
-#endif
     let iy = origin.x + t.x;
     let ix = origin.y + t.y;
     var s: ASrc;
@@ -54,11 +49,11 @@ fn conv_source(origin: vec2<i32>, t: vec2<i32>) -> ASrc {
     let x1 = min(x0 + 1u, p.src_w - 1u);
     s.ly = sy - f32(y0);
     s.lx = sx - f32(x0);
-    s.base = ((y0 * p.src_w + x0) * p.x_stride + p.x_off) / lanes;
-    s.dx = (x1 - x0) * p.x_stride / lanes;
-    s.dy = (y1 - y0) * p.src_w * p.x_stride / lanes;
+    s.base = ((y0 * p.src_w + x0) * p.x_stride + p.x_off) / A_LANES;
+    s.dx = (x1 - x0) * p.x_stride / A_LANES;
+    s.dy = (y1 - y0) * p.src_w * p.x_stride / A_LANES;
 #else
-    s.base = ((y * p.in_w + x) * p.x_stride + p.x_off) / lanes;
+    s.base = ((y * p.in_w + x) * p.x_stride + p.x_off) / A_LANES;
 #endif
     return s;
 }

@@ -143,12 +143,13 @@ pub fn window_attention(
     let head_dim = c / heads;
     let out = g.tensor(label, &[h * w, c], Layout::Hwc);
     let profile = g.profile();
+    let window_heads = grid_.windows() * heads;
     let (total, workgroups) = match profile {
         KernelProfile::Cpu => {
-            let total = grid_.windows() * heads * WINDOW * WINDOW;
+            let total = window_heads * WINDOW * WINDOW;
             (total, groups(total, 64))
         }
-        KernelProfile::Gpu => (grid_.windows() * heads, (grid_.windows() * heads) as u32),
+        KernelProfile::Gpu => (window_heads, window_heads as u32),
     };
     let d = Dispatch::new(kernel(head_dim, profile), grid(workgroups))
         .params(&WindowAttentionParams {

@@ -175,8 +175,11 @@ impl GpuTile {
     pub const ALL: [GpuTile; 3] = [
         GpuTile { tm: 8, tn: 8 },
         GpuTile { tm: 8, tn: 4 },
-        GpuTile { tm: 4, tn: 4 },
+        Self::SMALLEST,
     ];
+
+    /// The tile of GEMMs too small to fill a GPU with larger ones.
+    pub const SMALLEST: GpuTile = GpuTile { tm: 4, tn: 4 };
 
     /// The largest tile whose grid over C (`m × n`) still has [`GPU_MIN_WORKGROUPS`]
     /// workgroups, else the smallest: a large tile re-reads A and B less, but a grid of few
@@ -185,7 +188,7 @@ impl GpuTile {
         GpuTile::ALL
             .into_iter()
             .find(|t| t.workgroups(m, n) >= GPU_MIN_WORKGROUPS)
-            .unwrap_or(GpuTile { tm: 4, tn: 4 })
+            .unwrap_or(Self::SMALLEST)
     }
 
     /// Rows of C per workgroup.
@@ -337,10 +340,6 @@ impl GemmParams {
             stride: 1,
             b_tap: k as u32,
             x_stride: k as u32,
-            src_h: m as u32,
-            src_w: 1,
-            scale_y: 1.0,
-            scale_x: 1.0,
             col_blocks: col_blocks(n) as u32,
             ..Default::default()
         }
