@@ -13,6 +13,7 @@
 // compiled body: lavapipe takes tens of seconds to compile each (notes/cold-start.md). There is
 // no RESAMPLE form here: on this profile a conv resizes such an input first (src/ops/conv.rs).
 #import epilogue
+#import operands
 #import im2col
 
 #ifdef CVEC4

@@ -12,7 +12,11 @@
 // and its padding columns are zero).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
 // RESAMPLE (with IM2COL): through a bilinear resize of the input.
+// Split-K (`p.split_slices` non-zero, for C too small to fill the GPU): workgroup z of the grid
+// takes `split_slices` slices of K and stores its raw sums into part z of C, [splits, M, N];
+// `gemm_split_k` adds the parts and applies the epilogue.
 #import epilogue
+#import operands
 #ifdef IM2COL
 #import im2col
 #endif
@@ -142,7 +146,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let col0 = wid.x * BN;
     let lin = lid.y * 16u + lid.x;
     let kt = k_total();
-    let slices = (kt + BK - 1u) / BK;
+    var first = 0u;
+    var slices = (kt + BK - 1u) / BK;
+    if (p.split_slices != 0u) {
+        first = wid.z * p.split_slices;
+        slices = min(slices, first + p.split_slices);
+    }
     // acc_G_I_H: row G·64 + 4·ty + I, columns H·64 + 4·tx + (0..3). Unrolled by the preprocessor,
     // so that no compiler has to keep an indexed array in registers.
 #for G in 0..TM4
@@ -152,11 +161,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #endfor
 #endfor
-    read_slice(lin, row0, col0, 0u, kt);
+    read_slice(lin, row0, col0, first * BK, kt);
     store_slice(lin, 0u);
     workgroupBarrier();
-    for (var s = 0u; s < slices; s++) {
-        let half = s % 2u;
+    for (var s = first; s < slices; s++) {
+        let half = (s - first) % 2u;
         let more = s + 1u < slices;
         if (more) {
             read_slice(lin, row0, col0, (s + 1u) * BK, kt);
@@ -186,20 +195,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #for G in 0..TM4
 #for I in 0..4
 #for H in 0..TN4
-    store4(row0 + ${G}u * 64u + lid.y * 4u + ${I}u, col0 + ${H}u * 64u + lid.x * 4u, acc${G}_${I}_${H});
+    store4(row0 + ${G}u * 64u + lid.y * 4u + ${I}u, col0 + ${H}u * 64u + lid.x * 4u, wid.z, acc${G}_${I}_${H});
 #endfor
 #endfor
 #endfor
 }
 
-// C[row, col..col + 4] = epilogue(v (+ C's value when accumulating)), for the entries inside C.
-fn store4(row: u32, col: u32, v: vec4<f32>) {
+// C[row, col..col + 4] = epilogue(v (+ C's value when accumulating)), for the entries inside C;
+// with split-K, v itself into part `part` of C.
+fn store4(row: u32, col: u32, part: u32, v: vec4<f32>) {
     if (row >= p.m) {
         return;
     }
     for (var j = 0u; j < 4u; j++) {
         if (col + j < p.n) {
             let i = row * p.n + col + j;
+            if (p.split_slices != 0u) {
+                c[part * p.m * p.n + i] = v[j];
+                continue;
+            }
             var x = v[j];
             if (p.accum != 0u) {
                 x += c[i];

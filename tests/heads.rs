@@ -11,7 +11,7 @@ use common::{assert_close, rng, run_poisoned, size, values};
 use dcirnet::cpu::conv::{Conv, Map};
 use dcirnet::graph::{Graph, TensorId};
 use dcirnet::ops::conv::{self, BatchNorm, ConvInput, ConvParams, ConvSpec, Segment};
-use dcirnet::ops::gemm::Act;
+use dcirnet::ops::gemm::{self, Act};
 use dcirnet::{cpu, KernelProfile};
 use rand::rngs::SmallRng;
 use rand::Rng;
@@ -284,6 +284,70 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
             &want.data,
             TOL,
             &format!("{profile} conv over resized inputs grid {gh}x{gw} cout={cout}"),
+        );
+    }
+}
+
+/// A deep conv over two inputs, one resized, whose small output gets split-K in the GPU profile
+/// (each input's GEMM into parts, the sum adding to C and applying the epilogue on the last),
+/// against resize + concat + conv on the CPU.
+#[test]
+fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
+    for profile in KernelProfile::ALL {
+        let mut r = rng(1300 + profile as u64);
+        let (gh, gw) = (size(&mut r, 5, 9), size(&mut r, 5, 9));
+        let (c0, c1) = (4 * size(&mut r, 30, 36), 4 * size(&mut r, 29, 34) + 2);
+        let x0 = random_map(&mut r, gh, gw, c0);
+        let x1 = random_map(&mut r, gh / 2 + 1, gw.div_ceil(2), c1);
+        let cout = 4 * size(&mut r, 4, 9) + 1;
+        let cin = c0 + c1;
+        let weight = values(&mut r, cout * cin * 9, 1.0 / (cin as f32 * 9.0).sqrt());
+        let bias = values(&mut r, cout, 0.5);
+        if profile == KernelProfile::Gpu {
+            for c in [c0, c1] {
+                let split = gemm::SplitK::for_problem(profile, gh * gw, cout, 9 * c);
+                assert!(
+                    split.is_some_and(|s| s.splits >= 4),
+                    "{c} channels: {split:?}"
+                );
+            }
+        }
+        let mut g = Graph::new(profile);
+        let t0 = g.input("x0", &[gh, gw, c0]);
+        let t1 = g.input("x1", &[x1.h, x1.w, c1]);
+        let p = ConvParams::new(
+            "cat",
+            &[cout, cin, 3, 3],
+            weight.clone(),
+            Some(bias.clone()),
+        )
+        .unwrap();
+        let segs = [c0, c1].map(|c| Segment { cin: c, padded: c });
+        let cw = conv::conv_weight_from(&mut g, "cat", &p, &segs, 1).unwrap();
+        let ins = [ConvInput::from(t0), t1.into()];
+        let spec = ConvSpec::same(3, Act::Gelu);
+        let out = conv::conv2d_cat(&mut g, &ins, Some((gh, gw)), &cw, spec, "cat").unwrap();
+        g.mark_output(out);
+        let got = run_poisoned(profile, &g, &[(t0, &x0.data), (t1, &x1.data)], &[out]).remove(0);
+        let cat = cpu::conv::concat(&[&x0, &cpu::resize::bilinear(&x1, gh, gw)]);
+        let want = cpu::conv::conv2d(
+            &cat,
+            &Conv {
+                weight: &weight,
+                shape: (cout, cin, 3, 3),
+                bias: Some(&bias),
+                bn: None,
+                stride: 1,
+                pad: 1,
+                act: Act::Gelu,
+            },
+            None,
+        );
+        assert_close(
+            &got,
+            &want.data,
+            TOL,
+            &format!("{profile} split-K conv over {c0}+{c1} channels, grid {gh}x{gw} cout={cout}"),
         );
     }
 }

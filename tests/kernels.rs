@@ -149,6 +149,23 @@ fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
                 residual: true,
             });
         }
+        // C too small to fill a GPU and K deep (the Swin's last stage): split-K, with the
+        // epilogue applied by the sum, K a multiple of 4 and not, the last part shorter.
+        for extra in [0, 1] {
+            let (m, n) = (size(&mut r, 30, 60), size(&mut r, 90, 130));
+            let k = size(&mut r, 300, 500) * 4 + extra;
+            let split = gemm::SplitK::for_problem(profile, m, n, k)
+                .unwrap_or_else(|| panic!("{m}x{n}x{k} is not split"));
+            assert!(split.splits >= 4, "{m}x{n}x{k}: {split:?}");
+            cases.push(GemmCase {
+                m,
+                k,
+                n,
+                bias: true,
+                gelu: true,
+                residual: true,
+            });
+        }
     }
     if profile == KernelProfile::Cpu {
         // A long K (Swin-T fc2 is 1536 deep) checks accumulation.

@@ -10,7 +10,8 @@
 // several inputs runs one dispatch per input, the last one with the epilogue).
 //
 // Bindings shared by every GEMM kernel: 0 params, 1 A, 2 B, 3 bias, 4 residual, 5 C; this snippet
-// declares all but C (each kernel writes C in its own element type).
+// declares the parameters, the bias and the residual, snippet `operands` A and B, and each
+// kernel C in its own element type (the split-K sum, which has no B, reads its partial sums at 1).
 #import gelu
 
 struct GemmParams {
@@ -51,6 +52,13 @@ struct GemmParams {
     bias: u32,
     act: u32,
     residual: u32,
+    // Split-K (GPU profile): non-zero, workgroup z of the grid multiplies BK-deep slices
+    // z·split_slices .. (z + 1)·split_slices of K and stores its raw sums into part z of C
+    // (`splits` parts of m·n, summed by `gemm_split_k`, which applies the epilogue).
+    split_slices: u32,
+    splits: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 const ACT_NONE: u32 = 0u;
@@ -59,18 +67,6 @@ const ACT_RELU: u32 = 2u;
 const ACT_SILU: u32 = 3u;
 
 @group(0) @binding(0) var<uniform> p: GemmParams;
-// A's element: a vec4 along K with AVEC4 (K, or a conv's channel counts, strides and offsets,
-// multiples of 4), else one value.
-#ifdef AVEC4
-alias AV = vec4<f32>;
-const A_LANES: u32 = 4u;
-#else
-alias AV = f32;
-const A_LANES: u32 = 1u;
-#endif
-@group(0) @binding(1) var<storage, read> a: array<AV>;
-// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns.
-@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> bias: array<f32>;
 #ifdef CVEC4
 @group(0) @binding(4) var<storage, read> residual: array<vec4<f32>>;

@@ -6,6 +6,7 @@
 // through a bilinear resize to in_h × in_w (align_corners=False, PyTorch's formula), so a conv
 // can consume an upsampled map without it being materialised.
 // Indices are in A elements: floats, or vec4s with AVEC4.
+#import operands
 
 struct ASrc {
     // First channel of the (top-left) source pixel.

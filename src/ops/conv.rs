@@ -17,7 +17,7 @@
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
 use super::resize;
 use crate::error::{Error, Result};
-use crate::graph::{Dispatch, Graph, Layout, TensorId};
+use crate::graph::{Graph, Layout, TensorId};
 use std::sync::Arc;
 
 /// PyTorch's BatchNorm2d epsilon.
@@ -524,11 +524,15 @@ pub fn conv2d_cat(
             ..GemmParams::new(m, n, count, ldb)
         }
         .with_epilogue(bias.is_some(), act, residual.is_some());
-        let d = Dispatch::new(variant.key(profile), gemm::workgroups(profile, m, n))
-            .params(&params)
-            .bind(gemm::slot::A, x)
-            .bind(gemm::slot::B, w.w);
-        dispatches.push(gemm::bind_epilogue(d, bias, residual, w.w).bind(gemm::slot::C, out));
+        let ops = gemm::Operands {
+            a: x,
+            b: w.w,
+            bias,
+            residual,
+            c: out,
+        };
+        let part = format!("{label}.input{i}");
+        dispatches.extend(gemm::dispatches(g, variant, params, ops, &part));
     }
     let flops = 2 * (m * w.cout * w.kh * w.kw * w.cin()) as u64;
     g.push(label, dispatches, flops);

@@ -13,7 +13,7 @@
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
-use crate::graph::{groups, Dispatch, Graph, Layout, TensorId};
+use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
 use bytemuck::{Pod, Zeroable};
 
@@ -210,6 +210,51 @@ impl GpuTile {
 /// multiprocessor of an H100 (132) rounded down to 128 (no GPU was measured to tune it yet).
 pub const GPU_MIN_WORKGROUPS: usize = 128;
 
+/// Depth of the GPU kernel's K slices (`BK` in `shaders/gemm_gpu.wgsl`).
+pub const GPU_BK: usize = 8;
+
+/// The split of a GEMM's K over workgroups (GPU profile): where C's grid has fewer than
+/// [`GPU_MIN_WORKGROUPS`] workgroups even with the smallest tile (the Swin's last stage: C of
+/// 49 × 768 at 224×224 is 12 workgroups of 64×64), `splits` grids each multiply `slices` K
+/// slices into their own part of a `[splits, M, N]` tensor, and `shaders/gemm_split_k.wgsl` adds
+/// the parts in order and applies the epilogue. A part is at least [`Self::MIN_DEPTH`] deep, so
+/// that its 2·depth FLOPs per entry of C outweigh the 8 bytes it writes and reads back.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SplitK {
+    /// Parts of K (2 or more).
+    pub splits: usize,
+    /// [`GPU_BK`]-deep slices per part (the last part may have fewer).
+    pub slices: usize,
+}
+
+impl SplitK {
+    /// The shallowest part of K worth a split.
+    pub const MIN_DEPTH: usize = 256;
+    /// The most parts.
+    pub const MAX_SPLITS: usize = 16;
+
+    /// The split of a GEMM of C `m × n` over depth `k` in `profile`, if it gets one.
+    pub fn for_problem(profile: KernelProfile, m: usize, n: usize, k: usize) -> Option<SplitK> {
+        if profile != KernelProfile::Gpu {
+            return None;
+        }
+        let grid = GpuTile::for_problem(m, n).workgroups(m, n);
+        let wanted = GPU_MIN_WORKGROUPS
+            .div_ceil(grid)
+            .min(k / Self::MIN_DEPTH)
+            .min(Self::MAX_SPLITS);
+        if wanted < 2 {
+            return None;
+        }
+        let total = k.div_ceil(GPU_BK);
+        let slices = total.div_ceil(wanted);
+        Some(SplitK {
+            splits: total.div_ceil(slices),
+            slices,
+        })
+    }
+}
+
 /// One GEMM kernel variant: everything that goes into its defines. The epilogue is not part of
 /// it: it travels in the parameters ([`GemmParams`]), so that every epilogue shares one compiled
 /// body.
@@ -320,6 +365,12 @@ pub struct GemmParams {
     pub act: u32,
     /// Add the residual ([`slot::RESIDUAL`]) last.
     pub residual: u32,
+    /// Split-K ([`SplitK`]): K slices per part; 0 for a GEMM that is not split.
+    pub split_slices: u32,
+    /// Split-K: the number of parts.
+    pub splits: u32,
+    /// Keeps the block a multiple of 16 bytes.
+    pub _pad: [u32; 2],
 }
 
 impl GemmParams {
@@ -367,6 +418,8 @@ pub mod slot {
     pub const BIAS: Slot = Slot::read(3);
     /// The residual (always bound, read when [`super::GemmParams::residual`] is set).
     pub const RESIDUAL: Slot = Slot::read(4);
+    /// The split-K sum's partial products (in A's place: that kernel has no A or B).
+    pub const PARTIAL: Slot = Slot::read(1);
     /// C.
     pub const C: Slot = Slot::write(5);
 }
@@ -398,17 +451,83 @@ pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
     }
 }
 
-/// Binds a GEMM dispatch's bias and residual. A GEMM kernel always declares both; where a
-/// dispatch has none, `filler` (any tensor the dispatch reads) is bound instead and never read,
-/// its parameters saying so.
-pub fn bind_epilogue(
-    d: Dispatch,
-    bias: Option<TensorId>,
-    residual: Option<TensorId>,
-    filler: TensorId,
-) -> Dispatch {
-    d.bind(slot::BIAS, bias.unwrap_or(filler))
-        .bind(slot::RESIDUAL, residual.unwrap_or(filler))
+/// The tensors of one GEMM dispatch.
+#[derive(Clone, Copy, Debug)]
+pub struct Operands {
+    /// A (a matrix, or a conv's input map).
+    pub a: TensorId,
+    /// B, the packed weight.
+    pub b: TensorId,
+    /// The bias, if the epilogue adds one.
+    pub bias: Option<TensorId>,
+    /// The residual, if the epilogue adds one.
+    pub residual: Option<TensorId>,
+    /// C.
+    pub c: TensorId,
+}
+
+/// The dispatches of one GEMM of `variant` with `params` (whose `k`, `ntaps` and geometry give
+/// its depth): the GEMM alone, or where [`SplitK::for_problem`] splits it, the GEMM into a
+/// partial tensor (named after `label`) and the sum that applies the epilogue.
+pub fn dispatches(
+    g: &mut Graph,
+    variant: Variant,
+    params: GemmParams,
+    ops: Operands,
+    label: &str,
+) -> Vec<Dispatch> {
+    let profile = g.profile();
+    let (m, n) = (params.m as usize, params.n as usize);
+    let depth = match variant.a {
+        AMode::Matrix => params.k as usize,
+        AMode::Im2col | AMode::Resample => (params.ntaps * params.k) as usize,
+    };
+    // A GEMM kernel always declares the bias and residual; where a dispatch has none, B (read
+    // by the same dispatch) is bound instead and never read, its parameters saying so.
+    let epilogue = |d: Dispatch| {
+        d.bind(slot::BIAS, ops.bias.unwrap_or(ops.b))
+            .bind(slot::RESIDUAL, ops.residual.unwrap_or(ops.b))
+    };
+    let gemm = |params: &GemmParams, c: TensorId, splits: u32| {
+        let [x, y, _] = workgroups(profile, m, n);
+        let d = Dispatch::new(variant.key(profile), [x, y, splits])
+            .params(params)
+            .bind(slot::A, ops.a)
+            .bind(slot::B, ops.b);
+        epilogue(d).bind(slot::C, c)
+    };
+    let Some(split) = SplitK::for_problem(profile, m, n, depth) else {
+        return vec![gemm(&params, ops.c, 1)];
+    };
+    let partial = g.tensor(
+        &format!("{label}.split_k"),
+        &[split.splits, m, n],
+        Layout::RowMajor,
+    );
+    let parts = GemmParams {
+        split_slices: split.slices as u32,
+        splits: split.splits as u32,
+        ..params
+    };
+    let sum = Dispatch::new(split_k_sum_kernel(), grid(groups(m * n, 256)))
+        .params(&GemmParams {
+            splits: split.splits as u32,
+            ..params
+        })
+        .bind(slot::PARTIAL, partial);
+    vec![
+        gemm(&parts, partial, split.splits as u32),
+        epilogue(sum).bind(slot::C, ops.c),
+    ]
+}
+
+/// The kernel that adds a split-K GEMM's parts (`shaders/gemm_split_k.wgsl`).
+pub fn split_k_sum_kernel() -> KernelKey {
+    KernelKey::new("gemm_split_k", Defines::new())
+}
+
+fn split_k_sum_interface() -> KernelInterface {
+    KernelInterface::new::<GemmParams>(&[slot::PARTIAL, slot::BIAS, slot::RESIDUAL, slot::C])
 }
 
 /// Every variant, for validation: all A modes (one for the CPU profile) and vec4 flags.
@@ -450,6 +569,12 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             });
         }
     }
+    if profile == KernelProfile::Gpu {
+        v.push(KernelVariant {
+            key: split_k_sum_kernel(),
+            interface: split_k_sum_interface(),
+        });
+    }
     v
 }
 
@@ -484,21 +609,22 @@ pub fn linear(
     let layout = g.info(a).layout;
     let out = g.tensor(label, &out_shape, layout);
     let ldb = g.shape(w.w)[1];
-    let profile = g.profile();
-    let key = Variant {
+    let variant = Variant {
         a: AMode::Matrix,
         avec4: k.is_multiple_of(4),
         cvec4: w.n.is_multiple_of(4),
         tile: GpuTile::for_problem(m, w.n),
-    }
-    .key(profile);
+    };
     let params =
         GemmParams::new(m, w.n, k, ldb).with_epilogue(w.bias.is_some(), act, residual.is_some());
-    let d = Dispatch::new(key, workgroups(profile, m, w.n))
-        .params(&params)
-        .bind(slot::A, a)
-        .bind(slot::B, w.w);
-    let d = bind_epilogue(d, w.bias, residual, w.w).bind(slot::C, out);
-    g.push(label, vec![d], 2 * (m * k * w.n) as u64);
+    let ops = Operands {
+        a,
+        b: w.w,
+        bias: w.bias,
+        residual,
+        c: out,
+    };
+    let d = dispatches(g, variant, params, ops, label);
+    g.push(label, d, 2 * (m * k * w.n) as u64);
     Ok(out)
 }

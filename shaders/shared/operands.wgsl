@@ -1,0 +1,13 @@
+// The GEMM kernels' operands (bindings 1 and 2 of the GEMM interface, snippet `epilogue`).
+// A's element: a vec4 along K with AVEC4 (K, or a conv's channel counts, strides and offsets,
+// multiples of 4), else one value.
+#ifdef AVEC4
+alias AV = vec4<f32>;
+const A_LANES: u32 = 4u;
+#else
+alias AV = f32;
+const A_LANES: u32 = 1u;
+#endif
+@group(0) @binding(1) var<storage, read> a: array<AV>;
+// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns.
+@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
