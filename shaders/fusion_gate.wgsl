@@ -82,10 +82,32 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endif
 
 #ifdef REDUCE
-var<workgroup> part: array<vec3<f32>, 64>;
+// Default: 64 invocations, each over a contiguous chunk of the positions (what a CPU adapter's
+// invocation walks fastest), then the 64 partial results in invocation order. SUBGROUP (the GPU
+// profile, devices with subgroups): 256 invocations over interleaved positions (neighbouring
+// invocations read neighbouring logits), each subgroup combined by subgroupMax / subgroupAdd,
+// then the subgroups' results in subgroup order: two barriers a combination instead of 64 serial
+// reads of workgroup memory by every invocation.
+#ifdef SUBGROUP
+const RT: u32 = 256u;
+#else
+const RT: u32 = 64u;
+#endif
+var<workgroup> part: array<vec3<f32>, RT>;
 var<workgroup> shared_stats: array<f32, 6>;
 
-// Softmax statistics of logit j (0: Wf; 1, 2: Wr + G, Wd + G) in chunk [lo, hi).
+#ifdef SUBGROUP
+// The invocation's subgroup, its lane, and the number of subgroups.
+struct Lanes {
+    subgroup: u32,
+    lane: u32,
+    subgroups: u32,
+}
+
+var<private> lanes_of: Lanes;
+#endif
+
+// The softmax input of position i in pass `which`: Wf (0), or Wr + G and Wd + G (1).
 fn value(i: u32, which: u32) -> vec3<f32> {
     let l = logits[i];
     if (which == 0u) {
@@ -95,36 +117,62 @@ fn value(i: u32, which: u32) -> vec3<f32> {
     return vec3<f32>(0.0, l.y + g, l.z + g);
 }
 
-@compute @workgroup_size(64, 1, 1)
+// The maximum (is_max) or sum of every invocation's v, in a fixed order; every invocation gets it.
+fn combine(v: vec3<f32>, t: u32, is_max: bool) -> vec3<f32> {
+#ifdef SUBGROUP
+    var s: vec3<f32>;
+    if (is_max) {
+        s = subgroupMax(v);
+    } else {
+        s = subgroupAdd(v);
+    }
+    if (lanes_of.lane == 0u) {
+        part[lanes_of.subgroup] = s;
+    }
+    let n = lanes_of.subgroups;
+#else
+    part[t] = v;
+    let n = RT;
+#endif
+    workgroupBarrier();
+    var r = part[0];
+    for (var j = 1u; j < n; j++) {
+        r = select(r + part[j], max(r, part[j]), is_max);
+    }
+    workgroupBarrier();
+    return r;
+}
+
+@compute @workgroup_size(RT, 1, 1)
+#ifdef SUBGROUP
+fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(subgroup_id) sg: u32, @builtin(subgroup_invocation_id) lane: u32, @builtin(num_subgroups) nsg: u32) {
+    lanes_of = Lanes(sg, lane, nsg);
+#else
 fn main(@builtin(local_invocation_id) lid: vec3<u32>) {
+#endif
     let n = p.h * p.w;
     let t = lid.x;
-    let lo = t * n / 64u;
-    let hi = (t + 1u) * n / 64u;
+#ifdef SUBGROUP
+    let first = t;
+    let step = RT;
+    let end = n;
+#else
+    let first = t * n / RT;
+    let step = 1u;
+    let end = (t + 1u) * n / RT;
+#endif
     for (var pass_ = 0u; pass_ < 2u; pass_++) {
-        // Maximum, per chunk then in thread order.
         var m = vec3<f32>(-3.0e38);
-        for (var i = lo; i < hi; i++) {
+        for (var i = first; i < end; i += step) {
             m = max(m, value(i, pass_));
         }
-        part[t] = m;
-        workgroupBarrier();
-        var gm = part[0];
-        for (var j = 1u; j < 64u; j++) {
-            gm = max(gm, part[j]);
-        }
-        workgroupBarrier();
-        // Sum of exp(v − max), per chunk in order, then in thread order.
+        let gm = combine(m, t, true);
+        // Sum of exp(v − max).
         var e = vec3<f32>(0.0);
-        for (var i = lo; i < hi; i++) {
+        for (var i = first; i < end; i += step) {
             e += exp(value(i, pass_) - gm);
         }
-        part[t] = e;
-        workgroupBarrier();
-        var gs = vec3<f32>(0.0);
-        for (var j = 0u; j < 64u; j++) {
-            gs += part[j];
-        }
+        let gs = combine(e, t, false);
         if (pass_ == 0u) {
             if (t == 0u) {
                 shared_stats[0] = gm.x;

@@ -5,8 +5,13 @@
 // are packed in one tensor: K_0 at 0, K_1 at KOFF1, K_2 at KOFF2 (KQ vec4s per pixel). The 7x7
 // window is unrolled; each invocation computes PX consecutive pixels of a row, loading the row
 // segment their windows cover (PX + 2·RM states) once per window row.
+// WORKGROUP_ROWS (the GPU profile): a 16×16 workgroup computes a 16×16 tile of pixels, one per
+// invocation, from the tile's window rows (16 + 2·RM square, zero outside the image) staged once
+// in workgroup memory, so that each state is read from global memory once per step instead of
+// KW times; the arithmetic is the same, in the same order.
 // INIT: state = (d0, d0, d0, 0). MIX: the step also writes Σ_j β_j·D_j (M after T/2 steps, L
-// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ, PX, SEG = PX + 2·RM.
+// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ; PX and
+// SEG = PX + 2·RM without WORKGROUP_ROWS.
 #import grid
 
 struct Params {
@@ -31,6 +36,43 @@ struct Params {
 #endif
 @group(0) @binding(5) var<storage, read_write> next: array<vec4<f32>>;
 
+#ifdef WORKGROUP_ROWS
+const TILE: u32 = 16u;
+// The tile and its halo, rows of SPAN states.
+const SPAN: u32 = TILE + 2u * ${RM}u;
+var<workgroup> window_rows: array<vec4<f32>, SPAN * SPAN>;
+
+@compute @workgroup_size(16, 16, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let y0 = i32(wid.y * TILE) - ${RM}i;
+    let x0 = i32(wid.x * TILE) - ${RM}i;
+    for (var e = lid.y * TILE + lid.x; e < SPAN * SPAN; e += TILE * TILE) {
+        let yy = y0 + i32(e / SPAN);
+        let xx = x0 + i32(e % SPAN);
+        let on = yy >= 0 && yy < i32(p.h) && xx >= 0 && xx < i32(p.w);
+        let i = u32(clamp(yy, 0i, i32(p.h) - 1i)) * p.w + u32(clamp(xx, 0i, i32(p.w) - 1i));
+        window_rows[e] = select(vec4<f32>(0.0), state[i], on);
+    }
+    workgroupBarrier();
+    let px = wid.x * TILE + lid.x;
+    let py = wid.y * TILE + lid.y;
+    if (px >= p.w || py >= p.h) {
+        return;
+    }
+    let pix = py * p.w + px;
+    var kv: array<vec4<f32>, ${KQ}>;
+#for Q in 0..KQ
+    kv[${Q}] = kern[pix * ${KQ}u + ${Q}u];
+#endfor
+    var acc = vec3<f32>(0.0);
+#for DY in 0..KW
+#for DX in 0..KW
+    add_tap(&acc, &kv, ${DY}i - ${RM}i, ${DX}i - ${RM}i, window_rows[(lid.y + ${DY}u) * SPAN + lid.x + ${DX}u]);
+#endfor
+#endfor
+    store(pix, acc);
+}
+#else
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = linear_group(wid, nwg) * 256u + lid.x;
@@ -73,23 +115,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endfor
 #for P in 0..PX
 #for DX in 0..KW
-        {
-            let s = seg[${P}u + ${DX}u];
-            let dy = ${DY}i - ${RM}i;
-            let dx = ${DX}i - ${RM}i;
-            if (abs(dy) <= ${R0}i && abs(dx) <= ${R0}i) {
-                let t = clamp((dy + ${R0}i) * (2i * ${R0}i + 1i) + dx + ${R0}i, 0i, 4i * ${KQ}i - 1i);
-                acc${P}.x += kv${P}[t / 4i][t % 4i] * s.x;
-            }
-            if (abs(dy) <= ${R1}i && abs(dx) <= ${R1}i) {
-                let t = clamp(${KOFF1}i + (dy + ${R1}i) * (2i * ${R1}i + 1i) + dx + ${R1}i, 0i, 4i * ${KQ}i - 1i);
-                acc${P}.y += kv${P}[t / 4i][t % 4i] * s.y;
-            }
-            if (abs(dy) <= ${R2}i && abs(dx) <= ${R2}i) {
-                let t = clamp(${KOFF2}i + (dy + ${R2}i) * (2i * ${R2}i + 1i) + dx + ${R2}i, 0i, 4i * ${KQ}i - 1i);
-                acc${P}.z += kv${P}[t / 4i][t % 4i] * s.z;
-            }
-        }
+        add_tap(&acc${P}, &kv${P}, ${DY}i - ${RM}i, ${DX}i - ${RM}i, seg[${P}u + ${DX}u]);
 #endfor
 #endfor
     }
@@ -101,8 +127,25 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endfor
 #endif
 }
+#endif
 
 #ifndef INIT
+// Adds tap (dy, dx) of each of the three kernels that contains it, times state s, to acc.
+fn add_tap(acc: ptr<function, vec3<f32>>, kv: ptr<function, array<vec4<f32>, ${KQ}>>, dy: i32, dx: i32, s: vec4<f32>) {
+    if (abs(dy) <= ${R0}i && abs(dx) <= ${R0}i) {
+        let t = clamp((dy + ${R0}i) * (2i * ${R0}i + 1i) + dx + ${R0}i, 0i, 4i * ${KQ}i - 1i);
+        (*acc).x += (*kv)[t / 4i][t % 4i] * s.x;
+    }
+    if (abs(dy) <= ${R1}i && abs(dx) <= ${R1}i) {
+        let t = clamp(${KOFF1}i + (dy + ${R1}i) * (2i * ${R1}i + 1i) + dx + ${R1}i, 0i, 4i * ${KQ}i - 1i);
+        (*acc).y += (*kv)[t / 4i][t % 4i] * s.y;
+    }
+    if (abs(dy) <= ${R2}i && abs(dx) <= ${R2}i) {
+        let t = clamp(${KOFF2}i + (dy + ${R2}i) * (2i * ${R2}i + 1i) + dx + ${R2}i, 0i, 4i * ${KQ}i - 1i);
+        (*acc).z += (*kv)[t / 4i][t % 4i] * s.z;
+    }
+}
+
 fn store(i: u32, acc: vec3<f32>) {
     let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
     let d = (1.0 - f) * acc + f * raw[i];

@@ -9,7 +9,7 @@ mod common;
 
 use common::{assert_close, rng, run_poisoned, size, values};
 use dcirnet::cpu::conv::{Conv, Map};
-use dcirnet::graph::{Graph, TensorId};
+use dcirnet::graph::{DeviceTraits, Graph, TensorId};
 use dcirnet::ops::conv::{self, BatchNorm, ConvInput, ConvParams, ConvSpec, Segment};
 use dcirnet::ops::gemm::{self, Act};
 use dcirnet::{cpu, KernelProfile};
@@ -477,19 +477,32 @@ fn depthwise_matches_reference() {
     }
 }
 
-/// The fusion module's single-output CBS convs and its gating, both gates and both modes.
+/// The fusion module's single-output CBS convs and its gating, both gates and both modes, the
+/// softmax statistics with and without subgroups.
 #[test]
 fn fusion_gating_matches_reference_in_both_profiles() {
     use dcirnet::ops::fusion_gate::{self as fg, Gate, Mode};
-    let cases = [
-        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Concat, true),
-        (KernelProfile::Cpu, Gate::Softmax, Mode::Concat, false),
-        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Sum, false),
-        (KernelProfile::Cpu, Gate::Softmax, Mode::Sum, true),
-        (KernelProfile::Gpu, Gate::Sigmoid, Mode::Concat, true),
-        (KernelProfile::Gpu, Gate::Softmax, Mode::Sum, false),
+    let has_subgroups = DeviceTraits::of(common::ctx(KernelProfile::Gpu).device()).subgroups;
+    let mut cases = vec![
+        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Concat, true, false),
+        (
+            KernelProfile::Cpu,
+            Gate::Softmax,
+            Mode::Concat,
+            false,
+            false,
+        ),
+        (KernelProfile::Cpu, Gate::Sigmoid, Mode::Sum, false, false),
+        (KernelProfile::Cpu, Gate::Softmax, Mode::Sum, true, false),
+        (KernelProfile::Gpu, Gate::Sigmoid, Mode::Concat, true, false),
+        (KernelProfile::Gpu, Gate::Softmax, Mode::Sum, false, false),
     ];
-    for (i, &(profile, gate, mode, vec4)) in cases.iter().enumerate() {
+    if has_subgroups {
+        cases.push((KernelProfile::Gpu, Gate::Softmax, Mode::Concat, true, true));
+    } else {
+        eprintln!("the test device has no subgroups: the SUBGROUP softmax statistics are not run");
+    }
+    for (i, &(profile, gate, mode, vec4, subgroups)) in cases.iter().enumerate() {
         let mut r = rng(1500 + i as u64);
         let c = if vec4 {
             4 * size(&mut r, 2, 12)
@@ -498,7 +511,12 @@ fn fusion_gating_matches_reference_in_both_profiles() {
         };
         // Softmax over few positions keeps the gates far from 0 (a spatial softmax over h·w
         // positions scales every feature by about 1/(h·w)).
-        let (h, w) = (size(&mut r, 3, 19), size(&mut r, 3, 23));
+        // The subgroup statistics over more positions than their 256 invocations.
+        let (h, w) = if subgroups {
+            (size(&mut r, 17, 23), size(&mut r, 17, 29))
+        } else {
+            (size(&mut r, 3, 19), size(&mut r, 3, 23))
+        };
         let rm = random_map(&mut r, h, w, c);
         let dm = random_map(&mut r, h, w, c);
         type Layer = (Vec<f32>, (usize, usize, usize, usize), BatchNorm);
@@ -537,6 +555,10 @@ fn fusion_gating_matches_reference_in_both_profiles() {
             .collect();
 
         let mut g = Graph::new(profile);
+        g.set_device_traits(DeviceTraits {
+            subgroups,
+            ..DeviceTraits::of(common::ctx(profile).device())
+        });
         let tr = g.input("r", &[h, w, c]);
         let td = g.input("d", &[h, w, c]);
         let sw = fg::single_convs(
@@ -562,7 +584,7 @@ fn fusion_gating_matches_reference_in_both_profiles() {
             &got,
             &want.data,
             TOL,
-            &format!("{profile} fusion gating {h}x{w}x{c} {gate:?} {mode:?}"),
+            &format!("{profile} fusion gating {h}x{w}x{c} {gate:?} {mode:?} subgroups={subgroups}"),
         );
     }
 }
@@ -620,14 +642,18 @@ fn head_softmax_sigmoid_mask_and_blend_match_reference() {
 }
 
 /// Affinity normalisation of three heads (slices of one tensor and a tensor of its own), then
-/// T propagation steps with M after T/2 steps.
+/// T propagation steps with M after T/2 steps, in both profiles (the GPU profile's steps work
+/// on 16×16 tiles: the first case's map spans several, with partial tiles at its edges).
 #[test]
-fn affinity_and_propagation_match_reference() {
+fn affinity_and_propagation_match_reference_in_both_profiles() {
     use dcirnet::ops::cspn::{self, Head, PropagationInputs};
-    let profile = KernelProfile::Cpu;
-    for (case, steps) in [(0u64, 12usize), (1, 3)] {
+    for (profile, case, steps) in KernelProfile::ALL
+        .into_iter()
+        .flat_map(|p| [(p, 0u64, 12usize), (p, 1, 3)])
+    {
         let mut r = rng(1700 + case);
-        let (h, w) = (size(&mut r, 5, 31), size(&mut r, 5, 29));
+        let (lo, hi) = if case == 0 { (17, 45) } else { (5, 15) };
+        let (h, w) = (size(&mut r, lo, hi), size(&mut r, lo, hi));
         // Heads 3x3 and 5x5 as channels 0..8 and 8..32 of one 32-channel map, 7x7 alone.
         let a35 = random_map(&mut r, h, w, 32);
         let a7 = random_map(&mut r, h, w, 48);
@@ -724,13 +750,13 @@ fn affinity_and_propagation_match_reference() {
             &got[1],
             &want_m,
             TOL,
-            &format!("M after {} of {steps} steps, {h}x{w}", steps / 2),
+            &format!("{profile} M after {} of {steps} steps, {h}x{w}", steps / 2),
         );
         assert_close(
             &got[2],
             &want_l,
             TOL,
-            &format!("L after {steps} steps, {h}x{w}"),
+            &format!("{profile} L after {steps} steps, {h}x{w}"),
         );
     }
 }

@@ -2,6 +2,7 @@
 //! k²−1 raw weights into a local kernel, and the propagation of the three kernel sizes' depth
 //! states, fp32 and deterministic (docs/design.md#heads, docs/design.md#propagation).
 
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
@@ -90,10 +91,16 @@ fn affinity_key() -> KernelKey {
     KernelKey::new("affinity", Defines::new())
 }
 
-/// Pixels per invocation of the propagation steps.
+/// Pixels per invocation of the propagation steps (CPU profile).
 pub const PROPAGATE_PX: usize = 4;
 
-fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
+/// The side of the square tile of pixels a workgroup of the GPU profile's propagation steps
+/// computes (`TILE` in `shaders/propagate.wgsl`).
+pub const PROPAGATE_TILE: usize = 16;
+
+/// The propagation kernel: `INIT`, a step, or a step with `MIX`; a step of the GPU profile
+/// stages its tile's window rows in workgroup memory (`WORKGROUP_ROWS`).
+fn propagate_key(profile: KernelProfile, ks: [usize; 3], flag: Option<&str>) -> KernelKey {
     let r = ks.map(|k| k / 2);
     let rm = *r.iter().max().expect("three kernels");
     let sq = ks.map(|k| k * k);
@@ -107,8 +114,15 @@ fn propagate_key(ks: [usize; 3], flag: Option<&str>) -> KernelKey {
         .set("KOFF2", (sq[0] + sq[1]) as u32)
         .set("KQ", (sq.iter().sum::<usize>()).div_ceil(4) as u32);
     if flag != Some("INIT") {
-        d.set("PX", PROPAGATE_PX as u32)
-            .set("SEG", (PROPAGATE_PX + 2 * rm) as u32);
+        match profile {
+            KernelProfile::Cpu => {
+                d.set("PX", PROPAGATE_PX as u32)
+                    .set("SEG", (PROPAGATE_PX + 2 * rm) as u32);
+            }
+            KernelProfile::Gpu => {
+                d.flag("WORKGROUP_ROWS");
+            }
+        }
     }
     if let Some(f) = flag {
         d.flag(f);
@@ -133,11 +147,17 @@ pub fn variants() -> Vec<KernelVariant> {
         interface: KernelInterface::new::<AffinityParams>(&[affinity_slot::A, affinity_slot::KERN]),
     }];
     for ks in [[3, 5, 7], [3, 3, 5]] {
-        for f in [Some("INIT"), None, Some("MIX")] {
-            v.push(KernelVariant {
-                key: propagate_key(ks, f),
-                interface: propagate_interface(f),
-            });
+        v.push(KernelVariant {
+            key: propagate_key(KernelProfile::Cpu, ks, Some("INIT")),
+            interface: propagate_interface(Some("INIT")),
+        });
+        for profile in KernelProfile::ALL {
+            for f in [None, Some("MIX")] {
+                v.push(KernelVariant {
+                    key: propagate_key(profile, ks, f),
+                    interface: propagate_interface(f),
+                });
+            }
         }
     }
     v
@@ -276,7 +296,11 @@ pub fn propagate(
     };
     let last = g.tensor(&format!("{label}.last"), &[h, w, 1], Layout::Hwc);
     let wg = grid(groups(n, 256));
-    let step_wg = grid(groups(h * w.div_ceil(PROPAGATE_PX), 256));
+    let profile = g.profile();
+    let step_wg = match profile {
+        KernelProfile::Cpu => grid(groups(h * w.div_ceil(PROPAGATE_PX), 256)),
+        KernelProfile::Gpu => [groups(w, PROPAGATE_TILE), groups(h, PROPAGATE_TILE), 1],
+    };
     use propagate_slot::*;
     let params = PropagateParams {
         h: h as u32,
@@ -284,7 +308,7 @@ pub fn propagate(
         _a: 0,
         _b: 0,
     };
-    let mut ds = vec![Dispatch::new(propagate_key(ks, Some("INIT")), wg)
+    let mut ds = vec![Dispatch::new(propagate_key(profile, ks, Some("INIT")), wg)
         .params(&params)
         .bind(D0, inp.d0)
         .bind(NEXT, states[0])];
@@ -296,7 +320,7 @@ pub fn propagate(
         } else {
             None
         };
-        let mut d = Dispatch::new(propagate_key(ks, out_mix.map(|_| "MIX")), step_wg)
+        let mut d = Dispatch::new(propagate_key(profile, ks, out_mix.map(|_| "MIX")), step_wg)
             .params(&params)
             .bind(STATE, states[(t - 1) % 2])
             .bind(KERN, inp.kernels.tensor)

@@ -10,6 +10,7 @@
 
 use super::conv::{self, ConvParams, ConvSpec, ConvWeight, Segment};
 use super::gemm::Act;
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
@@ -77,11 +78,23 @@ pub mod slot {
 fn key(phase: &str, gate: Gate, mode: Mode, vec4: bool) -> KernelKey {
     let mut d = Defines::new();
     d.flag(phase);
+    if phase == "REDUCE" {
+        // The subgroup reduction is `reduce_key`'s.
+        return KernelKey::new("fusion_gate", d);
+    }
     if phase == "APPLY" {
         d.flag_if("SOFTMAX", gate == Gate::Softmax)
             .flag_if("SUM", mode == Mode::Sum)
             .flag_if("VEC4", vec4);
     }
+    KernelKey::new("fusion_gate", d)
+}
+
+/// The softmax statistics' kernel: with `subgroups` (the GPU profile on a device that has
+/// them), 256 invocations over interleaved positions combined by subgroup operations.
+fn reduce_key(subgroups: bool) -> KernelKey {
+    let mut d = Defines::new();
+    d.flag("REDUCE").flag_if(KernelKey::SUBGROUP, subgroups);
     KernelKey::new("fusion_gate", d)
 }
 
@@ -96,10 +109,8 @@ pub fn variants() -> Vec<KernelVariant> {
             key("LOGITS", Gate::Sigmoid, Mode::Concat, false),
             &[slot::SINGLE, slot::MIX, slot::LOGITS_OUT],
         ),
-        variant(
-            key("REDUCE", Gate::Sigmoid, Mode::Concat, false),
-            &[slot::REDUCE_LOGITS, slot::STATS_OUT],
-        ),
+        variant(reduce_key(false), &[slot::REDUCE_LOGITS, slot::STATS_OUT]),
+        variant(reduce_key(true), &[slot::REDUCE_LOGITS, slot::STATS_OUT]),
     ];
     for gate in [Gate::Sigmoid, Gate::Softmax] {
         let slots: &[_] = match gate {
@@ -255,10 +266,11 @@ pub fn fusion_gate(
             .bind(slot::MIX, mix)
             .bind(slot::LOGITS_OUT, logits),
     ];
+    let subgroups = g.profile() == KernelProfile::Gpu && g.device_traits().subgroups;
     let stats = (gate == Gate::Softmax).then(|| {
         let st = g.tensor(&format!("{label}.stats"), &[8], Layout::RowMajor);
         ds.push(
-            Dispatch::new(key("REDUCE", gate, mode, false), [1, 1, 1])
+            Dispatch::new(reduce_key(subgroups), [1, 1, 1])
                 .params(&params)
                 .bind(slot::REDUCE_LOGITS, logits)
                 .bind(slot::STATS_OUT, st),
