@@ -9,7 +9,8 @@
 // `GpuTile::for_problem` in src/ops/gemm.rs). Flag AVEC4: A read from global memory as vec4
 // along K (K, or the conv's channels, strides and offsets, multiples of 4). Any M, N, K:
 // loads outside the matrices read zero. B is read as vec4 (its row stride is a multiple of 16
-// and its padding columns are zero).
+// and its padding columns are zero); flag F16: B is stored as f16, widened as it is read (the
+// sums stay f32).
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
 // RESAMPLE (with IM2COL): through a bilinear resize of the input.
 // Split-K (`p.split_slices` non-zero, for C too small to fill the GPU): workgroup z of the grid
@@ -114,7 +115,7 @@ fn read_slice(lin: u32, row0: u32, col0: u32, k0: u32, kt: u32) {
         let c4 = col0 / 4u + e % (BN / 4u);
         var w = vec4<f32>(0.0);
         if (e < B4 && kk < kt && c4 < ldb4) {
-            w = b[b_row(kk) * ldb4 + c4];
+            w = vec4<f32>(b[b_row(kk) * ldb4 + c4]);
         }
         b_next[i] = w;
     }

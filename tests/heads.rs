@@ -290,10 +290,17 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
 
 /// A deep conv over two inputs, one resized, whose small output gets split-K in the GPU profile
 /// (each input's GEMM into parts, the sum adding to C and applying the epilogue on the last),
-/// against resize + concat + conv on the CPU.
+/// against resize + concat + conv on the CPU; in the GPU profile also with f16 weights (the
+/// reference then on the weights rounded to f16).
 #[test]
 fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
-    for profile in KernelProfile::ALL {
+    let f16_device = DeviceTraits::of(common::ctx(KernelProfile::Gpu).device()).shader_f16;
+    let runs = [
+        (KernelProfile::Cpu, false),
+        (KernelProfile::Gpu, false),
+        (KernelProfile::Gpu, true),
+    ];
+    for (profile, f16) in runs.into_iter().filter(|&(_, f16)| !f16 || f16_device) {
         let mut r = rng(1300 + profile as u64);
         let (gh, gw) = (size(&mut r, 5, 9), size(&mut r, 5, 9));
         let (c0, c1) = (4 * size(&mut r, 30, 36), 4 * size(&mut r, 29, 34) + 2);
@@ -313,6 +320,10 @@ fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
             }
         }
         let mut g = Graph::new(profile);
+        if f16 {
+            g.set_device_traits(DeviceTraits::of(common::ctx(profile).device()));
+            g.set_f16_weights(true).unwrap();
+        }
         let t0 = g.input("x0", &[gh, gw, c0]);
         let t1 = g.input("x1", &[x1.h, x1.w, c1]);
         let p = ConvParams::new(
@@ -330,6 +341,14 @@ fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
         g.mark_output(out);
         let got = run_poisoned(profile, &g, &[(t0, &x0.data), (t1, &x1.data)], &[out]).remove(0);
         let cat = cpu::conv::concat(&[&x0, &cpu::resize::bilinear(&x1, gh, gw)]);
+        let weight: Vec<f32> = if f16 {
+            weight
+                .iter()
+                .map(|&v| half::f16::from_f32(v).to_f32())
+                .collect()
+        } else {
+            weight
+        };
         let want = cpu::conv::conv2d(
             &cat,
             &Conv {
@@ -347,7 +366,10 @@ fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
             &got,
             &want.data,
             TOL,
-            &format!("{profile} split-K conv over {c0}+{c1} channels, grid {gh}x{gw} cout={cout}"),
+            &format!(
+                "{profile} split-K conv over {c0}+{c1} channels, grid {gh}x{gw} cout={cout} \
+                 f16 weights={f16}"
+            ),
         );
     }
 }

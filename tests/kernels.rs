@@ -31,14 +31,22 @@ struct GemmCase {
     residual: bool,
 }
 
-fn check_gemm(profile: KernelProfile, case: &GemmCase, salt: u64) {
+/// `f16`: B stored as f16 (GPU profile), against the reference on the same weights rounded to
+/// f16, at the same tolerance: the sums stay f32.
+fn check_gemm(profile: KernelProfile, case: &GemmCase, f16: bool, salt: u64) {
     let mut r = rng(salt);
     let GemmCase { m, k, n, .. } = *case;
     let a = values(&mut r, m * k, 1.0);
-    let w = values(&mut r, n * k, 0.5);
+    let mut w = values(&mut r, n * k, 0.5);
     let b = values(&mut r, n, 1.0);
     let res = values(&mut r, m * n, 1.0);
     let mut g = Graph::new(profile);
+    if f16 {
+        g.set_device_traits(DeviceTraits::of(ctx(profile).device()));
+        g.set_f16_weights(true).unwrap();
+        w.iter_mut()
+            .for_each(|v| *v = half::f16::from_f32(*v).to_f32());
+    }
     let ta = g.input("a", &[m, k]);
     let tr = g.input("residual", &[m, n]);
     let lw = gemm::linear_weight(&mut g, "fc", &w, n, k, case.bias.then_some(&b[..])).unwrap();
@@ -70,7 +78,7 @@ fn check_gemm(profile: KernelProfile, case: &GemmCase, salt: u64) {
         &want,
         TOL,
         &format!(
-            "{profile} gemm m={m} k={k} n={n} bias={} gelu={} residual={}",
+            "{profile} gemm m={m} k={k} n={n} bias={} gelu={} residual={} f16 weights={f16}",
             case.bias, case.gelu, case.residual
         ),
     );
@@ -184,14 +192,25 @@ fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
 #[test]
 fn gemm_cpu_profile_matches_reference() {
     for (i, case) in gemm_cases(KernelProfile::Cpu).iter().enumerate() {
-        check_gemm(KernelProfile::Cpu, case, 100 + i as u64);
+        check_gemm(KernelProfile::Cpu, case, false, 100 + i as u64);
     }
 }
 
 #[test]
 fn gemm_gpu_profile_matches_reference() {
     for (i, case) in gemm_cases(KernelProfile::Gpu).iter().enumerate() {
-        check_gemm(KernelProfile::Gpu, case, 200 + i as u64);
+        check_gemm(KernelProfile::Gpu, case, false, 200 + i as u64);
+    }
+}
+
+#[test]
+fn gemm_gpu_profile_with_f16_weights_matches_reference() {
+    if !DeviceTraits::of(ctx(KernelProfile::Gpu).device()).shader_f16 {
+        eprintln!("the test device has no SHADER_F16: the f16-weight GEMM is not run");
+        return;
+    }
+    for (i, case) in gemm_cases(KernelProfile::Gpu).iter().enumerate() {
+        check_gemm(KernelProfile::Gpu, case, true, 250 + i as u64);
     }
 }
 

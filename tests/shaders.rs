@@ -149,15 +149,21 @@ fn the_networks_dispatch_only_listed_variants_with_their_interfaces() {
         let net = zero_weights(cfg);
         for profile in KernelProfile::ALL {
             for size in [(224, 224), (240, 320), (126, 224)] {
-                for (binding_limit, subgroups) in [
-                    (DEFAULT_BINDING_LIMIT, false),
-                    (1 << 20, false),
-                    (DEFAULT_BINDING_LIMIT, true),
+                for (binding_limit, subgroups, f16) in [
+                    (DEFAULT_BINDING_LIMIT, false, false),
+                    (1 << 20, false, false),
+                    (DEFAULT_BINDING_LIMIT, true, false),
+                    (DEFAULT_BINDING_LIMIT, true, true),
                 ] {
-                    let options = CompleterOptions::new(size.0, size.1);
+                    if f16 && profile == KernelProfile::Cpu {
+                        continue;
+                    }
+                    let mut options = CompleterOptions::new(size.0, size.1);
+                    options.f16_weights = f16;
                     let traits = DeviceTraits {
                         binding_limit,
                         subgroups,
+                        shader_f16: f16,
                     };
                     let g = inference_graph(&net, &options, profile, size, traits).unwrap();
                     for node in g.nodes() {

@@ -9,5 +9,10 @@ alias AV = f32;
 const A_LANES: u32 = 1u;
 #endif
 @group(0) @binding(1) var<storage, read> a: array<AV>;
-// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns.
+// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns;
+// with F16 stored as f16 (the GPU profile's f16 weights) and widened to f32 where it is read.
+#ifdef F16
+@group(0) @binding(2) var<storage, read> b: array<vec4<f16>>;
+#else
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
+#endif

@@ -55,6 +55,10 @@ pub struct CompleterOptions {
     pub debug_outputs: bool,
     /// Force a kernel profile (default: the context's).
     pub profile: Option<KernelProfile>,
+    /// Store the GEMM weights as f16 (default off): half the weight bytes, with activations and
+    /// sums in f32. Needs the GPU profile and a device with `SHADER_F16`; the error against
+    /// f32 weights is measured by `cargo xtask gpu-check` (notes/gpu-kernels.md).
+    pub f16_weights: bool,
 }
 
 impl CompleterOptions {
@@ -66,6 +70,7 @@ impl CompleterOptions {
             depth_range: DepthRange::ANY,
             debug_outputs: false,
             profile: None,
+            f16_weights: false,
         }
     }
 
@@ -242,6 +247,7 @@ fn build(
     let (fh, fw) = options.frame;
     let mut g = Graph::new(profile);
     g.set_device_traits(traits);
+    g.set_f16_weights(options.f16_weights)?;
     g.set_stage("input");
     let rgb255 = g.input("rgb", &[fh * fw, 3]);
     let depth_in = g.input("depth_raw", &[fh * fw]);

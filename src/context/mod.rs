@@ -229,7 +229,8 @@ impl GpuContext {
     }
 
     /// Features that dcirnet uses when the adapter has them (timestamps for profiling; natively,
-    /// subgroup operations for the GPU profile's reductions).
+    /// subgroup operations for the GPU profile's reductions and f16 for its optional f16
+    /// weights).
     pub fn optional_features() -> wgpu::Features {
         let timestamps =
             wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
@@ -238,7 +239,7 @@ impl GpuContext {
         if cfg!(target_arch = "wasm32") {
             timestamps
         } else {
-            timestamps | wgpu::Features::SUBGROUP
+            timestamps | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16
         }
     }
 

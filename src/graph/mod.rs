@@ -55,6 +55,7 @@ pub struct Graph {
     nodes: Vec<Node>,
     stage: String,
     device: DeviceTraits,
+    f16_weights: bool,
 }
 
 /// WebGPU's default `max_storage_buffer_binding_size` (128 MiB, lavapipe's too): the binding
@@ -70,6 +71,9 @@ pub struct DeviceTraits {
     /// Whether the device has [`wgpu::Features::SUBGROUP`] (the GPU profile's reductions then
     /// use subgroup operations).
     pub subgroups: bool,
+    /// Whether the device has [`wgpu::Features::SHADER_F16`] (needed by
+    /// [`Graph::set_f16_weights`]).
+    pub shader_f16: bool,
 }
 
 impl Default for DeviceTraits {
@@ -78,6 +82,7 @@ impl Default for DeviceTraits {
         DeviceTraits {
             binding_limit: DEFAULT_BINDING_LIMIT,
             subgroups: false,
+            shader_f16: false,
         }
     }
 }
@@ -88,6 +93,7 @@ impl DeviceTraits {
         DeviceTraits {
             binding_limit: device.limits().max_storage_buffer_binding_size,
             subgroups: device.features().contains(wgpu::Features::SUBGROUP),
+            shader_f16: device.features().contains(wgpu::Features::SHADER_F16),
         }
     }
 }
@@ -101,7 +107,49 @@ impl Graph {
             nodes: Vec::new(),
             stage: String::new(),
             device: DeviceTraits::default(),
+            f16_weights: false,
         }
+    }
+
+    /// Stores the weights of the GEMM kernels (Linear layers and convolutions) added from now on
+    /// as f16, halving the bytes they read; activations and accumulation stay f32. Only the GPU
+    /// profile has such kernels, and they need a device with [`DeviceTraits::shader_f16`]: an
+    /// error names what is missing.
+    pub fn set_f16_weights(&mut self, on: bool) -> Result<()> {
+        if on && self.profile != KernelProfile::Gpu {
+            return Err(Error::Argument {
+                name: "f16 weights".into(),
+                reason: format!(
+                    "they need the gpu kernel profile; this graph uses the {} profile",
+                    self.profile
+                ),
+            });
+        }
+        if on && !self.device.shader_f16 {
+            return Err(Error::MissingCapability(
+                "SHADER_F16, which f16 weights need".into(),
+            ));
+        }
+        self.f16_weights = on;
+        Ok(())
+    }
+
+    /// Whether GEMM weights are stored as f16 ([`Graph::set_f16_weights`]).
+    pub fn f16_weights(&self) -> bool {
+        self.f16_weights
+    }
+
+    /// Stores weight `t` on the device as `dtype` (its data stays f32 on the host).
+    pub fn set_weight_dtype(&mut self, t: TensorId, dtype: DType) -> Result<()> {
+        let info = &mut self.tensors[t.0];
+        if !matches!(info.kind, TensorKind::Weight(_)) {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: "only weights can be stored in another element type".into(),
+            });
+        }
+        info.dtype = dtype;
+        Ok(())
     }
 
     /// Plans for a device with `traits` (ops added afterwards choose by them).

@@ -2,7 +2,7 @@
 //! pipeline and bind group built. Encoding is then pure recording into the caller's encoder.
 
 use super::plan::{padded, MemoryPlan, MemoryReport};
-use super::{Graph, TensorId, TensorInfo, TensorKind};
+use super::{DType, Graph, TensorId, TensorInfo, TensorKind};
 use crate::context::{BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
 use crate::shader::{grants_webgpu_defaults, KernelKey};
@@ -207,7 +207,20 @@ fn allocate_tensors(
         });
         for &(t, off) in members {
             if let TensorKind::Weight(data) = &tensors[t].kind {
-                queue.write_buffer(&buffer, off, bytemuck::cast_slice(data.as_slice()));
+                match tensors[t].dtype {
+                    DType::F32 => {
+                        queue.write_buffer(&buffer, off, bytemuck::cast_slice(data.as_slice()))
+                    }
+                    DType::F16 => {
+                        let mut halves: Vec<u16> = data
+                            .iter()
+                            .map(|&v| half::f16::from_f32(v).to_bits())
+                            .collect();
+                        // Writes are whole 4-byte words; `padded` sizes leave room.
+                        halves.resize(halves.len().next_multiple_of(2), 0);
+                        queue.write_buffer(&buffer, off, bytemuck::cast_slice(&halves));
+                    }
+                }
             }
             locations[t] = Some(Location {
                 buffer: buffers.len(),

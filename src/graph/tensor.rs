@@ -13,18 +13,24 @@ impl TensorId {
     }
 }
 
-/// Element type. The engine computes in f32 throughout, as the CSPN++ refinement must
-/// (docs/design.md#numerical-conventions).
+/// Element type in device memory. The engine computes in f32 throughout, as the CSPN++
+/// refinement must (docs/design.md#numerical-conventions); GEMM weights may be stored as f16
+/// ([`Graph::set_f16_weights`](super::Graph::set_f16_weights)) and are widened as they are read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DType {
     /// 32-bit float.
     F32,
+    /// 16-bit float (IEEE binary16), weights only: uploaded rounded to nearest even.
+    F16,
 }
 
 impl DType {
     /// Bytes per element.
     pub fn size(self) -> usize {
-        4
+        match self {
+            DType::F32 => 4,
+            DType::F16 => 2,
+        }
     }
 }
 

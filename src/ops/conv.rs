@@ -17,7 +17,7 @@
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
 use super::resize;
 use crate::error::{Error, Result};
-use crate::graph::{Graph, Layout, TensorId};
+use crate::graph::{DType, Graph, Layout, TensorId};
 use std::sync::Arc;
 
 /// PyTorch's BatchNorm2d epsilon.
@@ -331,6 +331,7 @@ pub fn conv_weight_packed(
         Layout::Packed,
         w,
     )?;
+    gemm::store_b(g, w)?;
     let bias = match bias {
         Some(b) => Some(g.weight_shared(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?),
         None => None,
@@ -497,6 +498,7 @@ pub fn conv2d_cat(
             avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
             cvec4: n % 4 == 0,
             tile: gemm::GpuTile::for_problem(m, n),
+            b_f16: g.info(w.w).dtype == DType::F16,
         };
         let (bias, residual) = if last {
             (w.bias, spec.residual)

@@ -13,7 +13,7 @@
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
-use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::graph::{grid, groups, DType, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
 use bytemuck::{Pod, Zeroable};
 
@@ -85,11 +85,20 @@ pub fn linear_weight_packed(
 ) -> Result<LinearWeight> {
     let ldb = n.div_ceil(B_ALIGN) * B_ALIGN;
     let w = g.weight_shared(&format!("{name}.weight"), &[k, ldb], Layout::Packed, packed)?;
+    store_b(g, w)?;
     let bias = match bias {
         Some(b) => Some(g.weight_shared(&format!("{name}.bias"), &[n], Layout::RowMajor, b)?),
         None => None,
     };
     Ok(LinearWeight { w, bias, k, n })
+}
+
+/// Stores a packed B as the graph asks ([`Graph::set_f16_weights`]).
+pub fn store_b(g: &mut Graph, b: TensorId) -> Result<()> {
+    if g.f16_weights() {
+        g.set_weight_dtype(b, DType::F16)?;
+    }
+    Ok(())
 }
 
 /// What happens to each output of a GEMM before it is stored (after the bias, if the layer has
@@ -269,6 +278,8 @@ pub struct Variant {
     pub cvec4: bool,
     /// The GPU profile's tile ([`GpuTile::for_problem`] of C's shape).
     pub tile: GpuTile,
+    /// B stored as f16 (GPU profile, [`Graph::set_f16_weights`]).
+    pub b_f16: bool,
 }
 
 impl Variant {
@@ -276,15 +287,16 @@ impl Variant {
     /// A mode and the tile by the CPU profile, whose one body reads every A as a conv).
     ///
     /// # Panics
-    /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it: the graph
-    /// builders resize such inputs first ([`crate::ops::conv::conv2d_cat`]).
+    /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it (the graph
+    /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), and on f16 weights
+    /// in the CPU profile ([`Graph::set_f16_weights`] refuses them).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();
         match profile {
             KernelProfile::Cpu => {
                 assert!(
-                    self.a != AMode::Resample,
-                    "the CPU profile has no resampling GEMM"
+                    self.a != AMode::Resample && !self.b_f16,
+                    "the CPU profile has no resampling or f16 GEMM"
                 );
                 d.set("TM", CPU_TM as u32)
                     .flag_if("AVEC4", self.avec4)
@@ -296,7 +308,8 @@ impl Variant {
                     .flag_if("IM2COL", self.a != AMode::Matrix)
                     .flag_if("RESAMPLE", self.a == AMode::Resample)
                     .set("TM4", self.tile.tm / 4)
-                    .set("TN4", self.tile.tn / 4);
+                    .set("TN4", self.tile.tn / 4)
+                    .flag_if(KernelKey::F16, self.b_f16);
                 KernelKey::new("gemm_gpu", d)
             }
         }
@@ -532,21 +545,24 @@ fn split_k_sum_interface() -> KernelInterface {
 
 /// Every variant, for validation: all A modes (one for the CPU profile) and vec4 flags.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let (modes, vec_flags, tiles): (&[AMode], &[(bool, bool)], &[GpuTile]) = match profile {
-        KernelProfile::Cpu => (
-            &[AMode::Im2col],
-            &[(false, false), (false, true), (true, false), (true, true)],
-            // The tile is the GPU kernel's: one entry, ignored by the CPU key.
-            &GpuTile::ALL[..1],
-        ),
-        KernelProfile::Gpu => (
-            &[AMode::Matrix, AMode::Im2col, AMode::Resample],
-            &[(false, false), (true, false)],
-            &GpuTile::ALL,
-        ),
-    };
+    let (modes, vec_flags, tiles, b_f16): (&[AMode], &[(bool, bool)], &[GpuTile], &[bool]) =
+        match profile {
+            KernelProfile::Cpu => (
+                &[AMode::Im2col],
+                &[(false, false), (false, true), (true, false), (true, true)],
+                // The tile is the GPU kernel's: one entry, ignored by the CPU key.
+                &GpuTile::ALL[..1],
+                &[false],
+            ),
+            KernelProfile::Gpu => (
+                &[AMode::Matrix, AMode::Im2col, AMode::Resample],
+                &[(false, false), (true, false)],
+                &GpuTile::ALL,
+                &[false, true],
+            ),
+        };
     let mut v = Vec::new();
-    for &a in modes {
+    for (&a, &b_f16) in modes.iter().flat_map(|a| b_f16.iter().map(move |f| (a, f))) {
         for (&(avec4, cvec4), &tile) in vec_flags
             .iter()
             .flat_map(|f| tiles.iter().map(move |t| (f, t)))
@@ -557,6 +573,7 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
                     avec4,
                     cvec4,
                     tile,
+                    b_f16,
                 }
                 .key(profile),
                 interface: KernelInterface::new::<GemmParams>(&[
@@ -614,6 +631,7 @@ pub fn linear(
         avec4: k.is_multiple_of(4),
         cvec4: w.n.is_multiple_of(4),
         tile: GpuTile::for_problem(m, w.n),
+        b_f16: g.info(w.w).dtype == DType::F16,
     };
     let params =
         GemmParams::new(m, w.n, k, ldb).with_epilogue(w.bias.is_some(), act, residual.is_some());

@@ -83,23 +83,36 @@ impl KernelKey {
     pub fn wgsl(&self) -> Result<String, String> {
         let src = shader_source(self.shader)
             .ok_or_else(|| format!("no shader named '{}'", self.shader))?;
-        preprocess(src, &snippet_source, &self.defines)
+        let text = preprocess(src, &snippet_source, &self.defines)?;
+        // A directive must come before every declaration, so it cannot live in a snippet.
+        if self.defines.contains(Self::F16) {
+            Ok(format!("enable f16;\n{text}"))
+        } else {
+            Ok(text)
+        }
     }
+
+    /// The flag of variants that store values as f16 (they run only on devices with
+    /// `wgpu::Features::SHADER_F16`; their WGSL starts with `enable f16;`).
+    pub const F16: &'static str = "F16";
 
     /// The flag of variants that use subgroup operations (they run only on devices with
     /// `wgpu::Features::SUBGROUP`).
     pub const SUBGROUP: &'static str = "SUBGROUP";
 
     /// Parses and validates the variant with naga, as the device will: with the subgroup
-    /// capability for [`KernelKey::SUBGROUP`] variants, with none for the others.
+    /// capability for [`KernelKey::SUBGROUP`] variants and the f16 one for [`KernelKey::F16`]
+    /// variants, with none for the others.
     pub fn validate(&self) -> Result<naga::Module, String> {
         let text = self.wgsl()?;
         let module = naga::front::wgsl::parse_str(&text).map_err(|e| e.emit_to_string(&text))?;
-        let capabilities = if self.defines.contains(Self::SUBGROUP) {
-            naga::valid::Capabilities::SUBGROUP
-        } else {
-            naga::valid::Capabilities::empty()
-        };
+        let mut capabilities = naga::valid::Capabilities::empty();
+        if self.defines.contains(Self::SUBGROUP) {
+            capabilities |= naga::valid::Capabilities::SUBGROUP;
+        }
+        if self.defines.contains(Self::F16) {
+            capabilities |= naga::valid::Capabilities::SHADER_FLOAT16;
+        }
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities)
             .validate(&module)
             .map_err(|e| e.emit_to_string(&text))?;
