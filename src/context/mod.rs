@@ -263,6 +263,10 @@ impl GpuContext {
     pub fn pipelines(&self) -> &PipelineCache {
         &self.pipelines
     }
+    /// The adapter the device came from (`None` for a device a host gave).
+    pub fn adapter(&self) -> Option<&wgpu::Adapter> {
+        self.adapter.as_ref()
+    }
     /// One line naming the adapter, its backend and driver.
     pub fn adapter_summary(&self) -> String {
         match &self.adapter_info {

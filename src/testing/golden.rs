@@ -59,10 +59,21 @@ impl GoldenRun {
         profile: KernelProfile,
         (h, w): (usize, usize),
     ) -> Result<GoldenRun> {
-        let (rgb, depth) = frame(gold)?;
         let mut options = CompleterOptions::at_frame_size(h, w);
-        options.debug_outputs = true;
         options.profile = Some(profile);
+        Self::with_options(ctx, net, gold, options)
+    }
+
+    /// The same with `options` (frame and network at the golden's size, a profile, perhaps
+    /// f16 weights); the debug outputs are read back whatever `options` says.
+    pub fn with_options(
+        ctx: &GpuContext,
+        net: &DcirNet,
+        gold: &WeightStore,
+        mut options: CompleterOptions,
+    ) -> Result<GoldenRun> {
+        let (rgb, depth) = frame(gold)?;
+        options.debug_outputs = true;
         let completer = DepthCompleter::new(ctx, net, &options)?;
         completer
             .graph()

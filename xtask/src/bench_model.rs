@@ -61,11 +61,15 @@ pub(crate) fn bench_engine(
     net: &DcirNet,
     (h, w): (usize, usize),
     runs: usize,
+    f16_weights: bool,
 ) -> Result<EngineRow, String> {
     let e = |e: dcirnet::Error| e.to_string();
     let t = Instant::now();
-    let completer =
-        DepthCompleter::new(ctx, net, &CompleterOptions::at_frame_size(h, w)).map_err(e)?;
+    let options = CompleterOptions {
+        f16_weights,
+        ..CompleterOptions::at_frame_size(h, w)
+    };
+    let completer = DepthCompleter::new(ctx, net, &options).map_err(e)?;
     let build_s = t.elapsed().as_secs_f64();
     let (rgb, depth) = frame(h, w, 7);
     let t = Instant::now();
@@ -281,7 +285,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None
         };
         for &(h, w) in &sizes {
-            let r = bench_engine(&ctx, &net, (h, w), runs)?;
+            let r = bench_engine(&ctx, &net, (h, w), runs, false)?;
             println!("\n{config} at {h}x{w}: build {:.2} s, first inference {:.2} s, warm median {:.3} s (min {:.3}) over {runs}; {} pipelines",
                 r.build_s, r.first_s, r.warm_median_s, r.warm_min_s, r.pipelines);
             let m = &r.memory;

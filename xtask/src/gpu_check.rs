@@ -17,9 +17,10 @@
 //! How to carry it to a GPU machine: README "Developer tasks".
 
 use crate::bench_model::{bench_engine, cold_start, EngineRow};
+use dcirnet::graph::DeviceTraits;
 use dcirnet::model::WeightStore;
 use dcirnet::testing::golden::{GoldenRun, TOLERANCE};
-use dcirnet::{DcirNet, GpuContext, KernelProfile};
+use dcirnet::{CompleterOptions, DcirNet, GpuContext, KernelProfile};
 use std::fmt::Write as _;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -148,32 +149,82 @@ fn weights_of(config: &str, o: &Options) -> PathBuf {
 }
 
 /// Golden checks of one configuration; returns (case, worst error, passed) rows.
+/// The GPU profile against the goldens in `files`: (case, worst error, within the tolerance).
+/// With `f16_weights` the errors are measured, not held to the tolerance (f16 rounding of the
+/// weights alone is up to 2^-11, about 4.9e-4, of each weight), and the case names say so.
 fn goldens(
     ctx: &GpuContext,
     net: &DcirNet,
     files: &[((usize, usize), PathBuf)],
     config: &str,
+    f16_weights: bool,
     log: &mut Log,
 ) -> Result<Vec<(String, f64, bool)>, String> {
     let mut rows = Vec::new();
+    let what = if f16_weights { ", f16 weights" } else { "" };
     for ((h, w), file) in files {
         let gold = WeightStore::open(file).map_err(|e| e.to_string())?;
         let t = Instant::now();
-        let run = GoldenRun::new(ctx, net, &gold, KernelProfile::Gpu, (*h, *w))
-            .map_err(|e| e.to_string())?;
+        let options = CompleterOptions {
+            profile: Some(KernelProfile::Gpu),
+            f16_weights,
+            ..CompleterOptions::at_frame_size(*h, *w)
+        };
+        let run = GoldenRun::with_options(ctx, net, &gold, options).map_err(|e| e.to_string())?;
         let errors = run.errors(&gold).map_err(|e| e.to_string())?;
         let worst = errors.iter().map(|e| e.1).fold(0.0, f64::max);
         let detail: Vec<String> = errors.iter().map(|(n, e)| format!("{n} {e:.2e}")).collect();
-        let ok = errors.iter().all(|e| e.1 <= TOLERANCE);
+        let ok = f16_weights || errors.iter().all(|e| e.1 <= TOLERANCE);
         log.line(&format!(
-            "golden {config} {h}x{w} (gpu profile, {:.1} s): {} -> {}",
+            "golden {config} {h}x{w} (gpu profile{what}, {:.1} s): {} -> {}",
             t.elapsed().as_secs_f64(),
             detail.join(", "),
-            if ok { "ok" } else { "FAILED" }
+            if f16_weights {
+                "measured"
+            } else if ok {
+                "ok"
+            } else {
+                "FAILED"
+            }
         ));
-        rows.push((format!("{config} {h}x{w}"), worst, ok));
+        rows.push((format!("{config} {h}x{w}{what}"), worst, ok));
     }
     Ok(rows)
+}
+
+/// What the GPU profile can use of the adapter: subgroups, f16, and the cooperative-matrix
+/// shapes wgpu reports (its experimental feature implements 8×8×8 f32 tiles only).
+fn features_line(ctx: &GpuContext) -> String {
+    use dcirnet::wgpu::Features;
+    let Some(adapter) = ctx.adapter() else {
+        return "adapter features: unknown (a device given by a host)".into();
+    };
+    let f = adapter.features();
+    let yes = |x: Features| if f.contains(x) { "yes" } else { "no" };
+    let coop = if f.contains(Features::EXPERIMENTAL_COOPERATIVE_MATRIX) {
+        let shapes: Vec<String> = adapter
+            .cooperative_matrix_properties()
+            .iter()
+            .map(|p| {
+                format!(
+                    "{}x{}x{} {:?}->{:?}",
+                    p.m_size, p.n_size, p.k_size, p.ab_type, p.cr_type
+                )
+            })
+            .collect();
+        format!("yes ({})", shapes.join(", "))
+    } else {
+        "no".into()
+    };
+    let device = ctx.device().features();
+    format!(
+        "adapter features: SUBGROUP {} (in use: {}), SHADER_F16 {} (in use: {}), \
+         EXPERIMENTAL_COOPERATIVE_MATRIX {coop}",
+        yes(Features::SUBGROUP),
+        device.contains(Features::SUBGROUP),
+        yes(Features::SHADER_F16),
+        device.contains(Features::SHADER_F16),
+    )
 }
 
 /// The reference's rows for one configuration (one JSON object per size and mode).
@@ -259,6 +310,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         ctx.profile(),
         if o.dry_run { " / dry run" } else { "" }
     ));
+    log.line(&features_line(&ctx));
     if cpu && !o.dry_run {
         return Err(format!(
             "gpu-check: the adapter is a CPU adapter ({}); run it on a machine with a GPU \
@@ -299,7 +351,14 @@ pub fn run(args: &[String]) -> Result<(), String> {
             )
         })
         .collect();
-    checks.extend(goldens(&ctx, &tiny, &tiny_files, "tiny", &mut log)?);
+    checks.extend(goldens(&ctx, &tiny, &tiny_files, "tiny", false, &mut log)?);
+    let f16 = DeviceTraits::of(ctx.device()).shader_f16;
+    let mut f16_checks = Vec::new();
+    if f16 {
+        f16_checks.extend(goldens(&ctx, &tiny, &tiny_files, "tiny", true, &mut log)?);
+    } else {
+        log.line("f16 weights: skipped (the device has no SHADER_F16)");
+    }
     let mut configs = o.configs.clone();
     if o.paper {
         if python {
@@ -327,7 +386,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
             ));
             let paper = DcirNet::open(&weights_of("paper", &o)).map_err(e)?;
             let files = [((240, 320), dir.join("paper_240x320.safetensors"))];
-            checks.extend(goldens(&ctx, &paper, &files, "paper", &mut log)?);
+            checks.extend(goldens(&ctx, &paper, &files, "paper", false, &mut log)?);
+            if f16 {
+                f16_checks.extend(goldens(&ctx, &paper, &files, "paper", true, &mut log)?);
+            }
         } else {
             log.line("golden paper 240x320: skipped (no reference to write its weights)");
             configs.retain(|c| c != "paper");
@@ -347,8 +409,22 @@ pub fn run(args: &[String]) -> Result<(), String> {
         let frames = o.out.join(format!("frames-{config}"));
         std::fs::create_dir_all(&frames).map_err(|e| e.to_string())?;
         let mut mine = Vec::new();
+        let mut mine_f16 = Vec::new();
         for &size in &o.sizes {
-            let r = bench_engine(&ctx, &net, size, o.runs)?;
+            if f16 {
+                let r = bench_engine(&ctx, &net, size, o.runs, true)?;
+                log.line(&format!(
+                    "{config} {}x{} f16 weights: warm median {:.3} ms (min {:.3}, max {:.3}); graph memory {:.1} MB",
+                    size.0,
+                    size.1,
+                    r.warm_median_s * 1e3,
+                    r.warm_min_s * 1e3,
+                    r.warm_max_s * 1e3,
+                    r.memory.total() as f64 / 1e6
+                ));
+                mine_f16.push((size, r));
+            }
+            let r = bench_engine(&ctx, &net, size, o.runs, false)?;
             write_frame(&frames, size, &r)?;
             log.line(&format!(
                 "{config} {}x{}: build {:.2} s, first {:.3} s, warm median {:.3} ms (min {:.3}, max {:.3}) over {}; {} pipelines; graph memory {:.1} MB",
@@ -414,13 +490,22 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 cold_s: if last { cold_s } else { None },
             });
         }
+        for (size, engine) in mine_f16 {
+            rows.push(Row {
+                config: format!("{config}, f16 weights"),
+                size,
+                engine,
+                torch: Vec::new(),
+                cold_s: None,
+            });
+        }
     }
     let gemm_after = crate::bench_gemm::gemm_rate(&ctx, n, n, n)?;
     log.line(&format!("GEMM {n}^3 at the end: {gemm_after:.1} GFLOP/s"));
     let gemm = 0.5 * (gemm_before + gemm_after);
 
     // 5. The table.
-    let table = summary(&ctx, &o, gemm, &checks, &rows);
+    let table = summary(&ctx, &o, gemm, &checks, &f16_checks, &rows);
     std::fs::write(o.out.join("summary.md"), &table).map_err(|e| e.to_string())?;
     log.line("");
     log.line(table.trim_end());
@@ -438,6 +523,7 @@ fn summary(
     o: &Options,
     gemm: f64,
     checks: &[(String, f64, bool)],
+    f16_checks: &[(String, f64, bool)],
     rows: &[Row],
 ) -> String {
     let mut t = String::new();
@@ -458,6 +544,15 @@ fn summary(
             "| {case} | {err:.2e} | {TOLERANCE:.0e} | {} |",
             if *ok { "ok" } else { "FAILED" }
         );
+    }
+    if !f16_checks.is_empty() {
+        let _ = writeln!(
+            t,
+            "\n| golden with f16 weights (measured, not held to the tolerance) | worst rel err |\n|---|---:|"
+        );
+        for (case, err, _) in f16_checks {
+            let _ = writeln!(t, "| {case} | {err:.2e} |");
+        }
     }
     let _ = writeln!(
         t,

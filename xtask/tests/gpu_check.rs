@@ -75,6 +75,21 @@ fn the_dry_run_checks_the_gpu_profile_and_prints_the_table_last() {
     assert!(ms > 0.0, "{bench}");
     let log = std::fs::read_to_string(dir.path().join("gpu-check.log")).unwrap();
     assert!(log.starts_with("adapter: "), "{log}");
+    assert!(log.contains("\nadapter features: SUBGROUP "), "{log}");
+    // Where the device has f16 (lavapipe has), the f16-weight golden error is measured: above
+    // what f32 weights give (so the weights really were f16) and far from broken.
+    if log.contains("SHADER_F16 yes (in use: true)") {
+        let row = summary
+            .lines()
+            .find(|l| l.starts_with("| tiny 126x224, f16 weights |"))
+            .unwrap_or_else(|| panic!("no f16 golden row: {summary}"));
+        let err: f64 = row.split('|').nth(2).unwrap().trim().parse().unwrap();
+        assert!(err > 1e-4 && err < 5e-2, "{row}");
+        assert!(
+            summary.contains("| tiny, f16 weights | 126x224 |"),
+            "{summary}"
+        );
+    }
     for npy in ["126x224_rgb.npy", "126x224_depth.npy", "126x224_engine.npy"] {
         assert!(dir.path().join("frames-tiny").join(npy).exists(), "{npy}");
     }
