@@ -97,14 +97,7 @@ var<workgroup> part: array<vec3<f32>, RT>;
 var<workgroup> shared_stats: array<f32, 6>;
 
 #ifdef SUBGROUP
-// The invocation's subgroup, its lane, and the number of subgroups.
-struct Lanes {
-    subgroup: u32,
-    lane: u32,
-    subgroups: u32,
-}
-
-var<private> lanes_of: Lanes;
+#import subgroup
 #endif
 
 // The softmax input of position i in pass `which`: Wf (0), or Wr + G and Wd + G (1).

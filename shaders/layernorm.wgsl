@@ -73,14 +73,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 var<workgroup> partial: array<f32, 64>;
 
 #ifdef SUBGROUP
-// The invocation's subgroup, its lane in it, and the workgroup's number of subgroups.
-struct Lanes {
-    subgroup: u32,
-    lane: u32,
-    subgroups: u32,
-}
-
-var<private> lanes_of: Lanes;
+#import subgroup
 
 // Sums `v` over the workgroup: each subgroup's sum, then those in subgroup order; every
 // invocation gets the total.

@@ -182,6 +182,27 @@ fn conv2d_matches_reference_in_both_profiles() {
     }
 }
 
+/// The CPU reference of a 3×3, stride-1, same-padded conv of `x` with a bias.
+fn same_conv3x3(
+    x: &Map,
+    weight: &[f32],
+    cout: usize,
+    bias: &[f32],
+    bn: Option<&BatchNorm>,
+    act: Act,
+) -> Map {
+    let conv = Conv {
+        weight,
+        shape: (cout, x.c, 3, 3),
+        bias: Some(bias),
+        bn,
+        stride: 1,
+        pad: 1,
+        act,
+    };
+    cpu::conv::conv2d(x, &conv, None)
+}
+
 /// A conv over [x0, resize(x1), resize(x2 channels 4..8), resize(x3)] read through the
 /// multi-input A-read, against resize + concat + conv on the CPU.
 #[test]
@@ -266,19 +287,7 @@ fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
         );
         let up = |m: &Map| cpu::resize::bilinear(m, gh, gw);
         let cat = cpu::conv::concat(&[&x0, &up(&x1), &up(&x2s), &up(&x3)]);
-        let want = cpu::conv::conv2d(
-            &cat,
-            &Conv {
-                weight: &weight,
-                shape: (cout, cin, 3, 3),
-                bias: Some(&bias),
-                bn: Some(&bn),
-                stride: 1,
-                pad: 1,
-                act: Act::Relu,
-            },
-            None,
-        );
+        let want = same_conv3x3(&cat, &weight, cout, &bias, Some(&bn), Act::Relu);
         assert_close(
             &got,
             &want.data,
@@ -349,19 +358,7 @@ fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
         } else {
             weight
         };
-        let want = cpu::conv::conv2d(
-            &cat,
-            &Conv {
-                weight: &weight,
-                shape: (cout, cin, 3, 3),
-                bias: Some(&bias),
-                bn: None,
-                stride: 1,
-                pad: 1,
-                act: Act::Gelu,
-            },
-            None,
-        );
+        let want = same_conv3x3(&cat, &weight, cout, &bias, None, Act::Gelu);
         assert_close(
             &got,
             &want.data,
