@@ -543,49 +543,52 @@ fn split_k_sum_interface() -> KernelInterface {
     KernelInterface::new::<GemmParams>(&[slot::PARTIAL, slot::BIAS, slot::RESIDUAL, slot::C])
 }
 
-/// Every variant, for validation: all A modes (one for the CPU profile) and vec4 flags.
+/// Every variant, for validation: all A modes (one for the CPU profile), vec4 flags, tiles and
+/// weight types (f16 in the GPU profile only).
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let (modes, vec_flags, tiles, b_f16): (&[AMode], &[(bool, bool)], &[GpuTile], &[bool]) =
-        match profile {
-            KernelProfile::Cpu => (
-                &[AMode::Im2col],
-                &[(false, false), (false, true), (true, false), (true, true)],
-                // The tile is the GPU kernel's: one entry, ignored by the CPU key.
-                &GpuTile::ALL[..1],
-                &[false],
-            ),
-            KernelProfile::Gpu => (
-                &[AMode::Matrix, AMode::Im2col, AMode::Resample],
-                &[(false, false), (true, false)],
-                &GpuTile::ALL,
-                &[false, true],
-            ),
-        };
-    let mut v = Vec::new();
-    for (&a, &b_f16) in modes.iter().flat_map(|a| b_f16.iter().map(move |f| (a, f))) {
-        for (&(avec4, cvec4), &tile) in vec_flags
-            .iter()
-            .flat_map(|f| tiles.iter().map(move |t| (f, t)))
-        {
-            v.push(KernelVariant {
-                key: Variant {
-                    a,
-                    avec4,
-                    cvec4,
-                    tile,
-                    b_f16,
+    let mut list = Vec::new();
+    let mut each = |a, avec4, cvec4, tile, b_f16| {
+        list.push(Variant {
+            a,
+            avec4,
+            cvec4,
+            tile,
+            b_f16,
+        })
+    };
+    match profile {
+        KernelProfile::Cpu => {
+            // The tile is the GPU kernel's, ignored by the CPU key.
+            for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
+                each(AMode::Im2col, avec4, cvec4, GpuTile::SMALLEST, false);
+            }
+        }
+        KernelProfile::Gpu => {
+            for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
+                for (avec4, tile, b_f16) in [false, true].into_iter().flat_map(|v| {
+                    GpuTile::ALL
+                        .into_iter()
+                        .flat_map(move |t| [(v, t, false), (v, t, true)])
+                }) {
+                    each(a, avec4, false, tile, b_f16);
                 }
-                .key(profile),
-                interface: KernelInterface::new::<GemmParams>(&[
-                    slot::A,
-                    slot::B,
-                    slot::BIAS,
-                    slot::RESIDUAL,
-                    slot::C,
-                ]),
-            });
+            }
         }
     }
+    let interface = KernelInterface::new::<GemmParams>(&[
+        slot::A,
+        slot::B,
+        slot::BIAS,
+        slot::RESIDUAL,
+        slot::C,
+    ]);
+    let mut v: Vec<KernelVariant> = list
+        .into_iter()
+        .map(|variant| KernelVariant {
+            key: variant.key(profile),
+            interface: interface.clone(),
+        })
+        .collect();
     if profile == KernelProfile::Gpu {
         v.push(KernelVariant {
             key: split_k_sum_kernel(),
