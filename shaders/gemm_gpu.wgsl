@@ -9,8 +9,9 @@
 // `GpuTile::for_problem` in src/ops/gemm.rs). Flag AVEC4: A read from global memory as vec4
 // along K (K, or the conv's channels, strides and offsets, multiples of 4). Any M, N, K:
 // loads outside the matrices read zero. B is read as vec4 (its row stride is a multiple of 16
-// and its padding columns are zero); flag F16: B is stored as f16, widened as it is read (the
-// sums stay f32).
+// and its padding columns are zero). f16 storage (flag F16 with one or more of): B_F16, B stored
+// as f16; A_F16 (plain matrices), A stored as f16; C_F16, C stored as f16 (rounded after the
+// epilogue). Values are widened to f32 as they are read, and every sum is f32.
 // IM2COL: A is read as an implicit-GEMM convolution (snippet im2col), K = ntaps · k;
 // RESAMPLE (with IM2COL): through a bilinear resize of the input.
 // Split-K (`p.split_slices` non-zero, for C too small to fill the GPU): workgroup z of the grid
@@ -37,7 +38,13 @@ const A_READS: u32 = BK * BM / A_LANES;
 const A_PER: u32 = (A_READS + 255u) / 256u;
 const B_PER: u32 = (B4 + 255u) / 256u;
 
-@group(0) @binding(5) var<storage, read_write> c: array<f32>;
+// C's element type.
+#ifdef C_F16
+alias CT = f16;
+#else
+alias CT = f32;
+#endif
+@group(0) @binding(5) var<storage, read_write> c: array<CT>;
 
 var<workgroup> a_tile: array<vec4<f32>, 2u * A4>;
 var<workgroup> b_tile: array<vec4<f32>, 2u * B4>;
@@ -63,15 +70,15 @@ fn load_a(row: u32, kk: u32) -> AV {
     let s = conv_source(conv_origin(row), tap_offset(tap));
     let i = s.base + ci / A_LANES;
 #ifdef RESAMPLE
-    let top = (1.0 - s.lx) * a[i] + s.lx * a[i + s.dx];
-    let bottom = (1.0 - s.lx) * a[i + s.dy] + s.lx * a[i + s.dy + s.dx];
+    let top = (1.0 - s.lx) * a_at(i) + s.lx * a_at(i + s.dx);
+    let bottom = (1.0 - s.lx) * a_at(i + s.dy) + s.lx * a_at(i + s.dy + s.dx);
     let v = (1.0 - s.ly) * top + s.ly * bottom;
 #else
-    let v = a[i];
+    let v = a_at(i);
 #endif
     return select(AV(0.0), v, s.on);
 #else
-    return a[(row * p.k + kk) / A_LANES];
+    return a_at((row * p.k + kk) / A_LANES);
 #endif
 }
 
@@ -212,14 +219,15 @@ fn store4(row: u32, col: u32, part: u32, v: vec4<f32>) {
         if (col + j < p.n) {
             let i = row * p.n + col + j;
             if (p.split_slices != 0u) {
-                c[part * p.m * p.n + i] = v[j];
+                // Parts are f32 (a split GEMM's variant has no C_F16).
+                c[part * p.m * p.n + i] = CT(v[j]);
                 continue;
             }
             var x = v[j];
             if (p.accum != 0u) {
-                x += c[i];
+                x += f32(c[i]);
             }
-            c[i] = epilogue(x, row, col + j);
+            c[i] = CT(epilogue(x, row, col + j));
         }
     }
 }

@@ -193,3 +193,40 @@ fn encodes_into_the_callers_encoder_and_runs_deterministically() {
         );
     }
 }
+
+/// f16 storage is refused where no f16 kernel exists (the CPU profile) or the device lacks
+/// `SHADER_F16`; an f16 tensor bound to a kernel that reads f32, or marked for read-back, is
+/// refused by name before anything runs.
+#[test]
+fn f16_storage_is_checked_where_it_is_set_and_where_it_is_read() {
+    use dcirnet::graph::DeviceTraits;
+    let mut cpu = Graph::new(KernelProfile::Cpu);
+    let e = cpu.set_f16_storage(true).unwrap_err().to_string();
+    assert!(
+        e.contains("f16 storage") && e.contains("gpu kernel profile"),
+        "{e}"
+    );
+    let mut g = Graph::new(KernelProfile::Gpu);
+    let e = g.set_f16_storage(true).unwrap_err().to_string();
+    assert!(e.contains("SHADER_F16"), "{e}");
+    g.set_device_traits(DeviceTraits {
+        shader_f16: true,
+        ..DeviceTraits::default()
+    });
+    g.set_f16_storage(true).unwrap();
+    let x = g.input("x", &[8, 16]);
+    let w = gemm::linear_weight(&mut g, "fc1", &[0.5; 16 * 16], 16, 16, None).unwrap();
+    let dtype = g.hidden_dtype();
+    let h = gemm::linear_as(&mut g, x, &w, gemm::Epilogue::default(), dtype, "fc1").unwrap();
+    let lw = layernorm::norm_weight(&mut g, "ln", &[1.0; 16], &[0.0; 16]).unwrap();
+    let y = layernorm::layer_norm(&mut g, h, &lw, layernorm::EPS, "ln").unwrap();
+    g.mark_output(y);
+    let e = g.topological_order().unwrap_err().to_string();
+    assert!(
+        e.contains("'fc1'") && e.contains("is f16") && e.contains("layernorm"),
+        "{e}"
+    );
+    g.mark_output(h);
+    let e = g.topological_order().unwrap_err().to_string();
+    assert!(e.contains("'fc1'") && e.contains("must be f32"), "{e}");
+}

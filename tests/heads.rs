@@ -331,7 +331,7 @@ fn conv2d_cat_with_split_k_matches_reference_in_both_profiles() {
         let mut g = Graph::new(profile);
         if f16 {
             g.set_device_traits(DeviceTraits::of(common::ctx(profile).device()));
-            g.set_f16_weights(true).unwrap();
+            g.set_f16_storage(true).unwrap();
         }
         let t0 = g.input("x0", &[gh, gw, c0]);
         let t1 = g.input("x1", &[x1.h, x1.w, c1]);

@@ -43,7 +43,7 @@ fn check_gemm(profile: KernelProfile, case: &GemmCase, f16: bool, salt: u64) {
     let mut g = Graph::new(profile);
     if f16 {
         g.set_device_traits(DeviceTraits::of(ctx(profile).device()));
-        g.set_f16_weights(true).unwrap();
+        g.set_f16_storage(true).unwrap();
         w.iter_mut()
             .for_each(|v| *v = half::f16::from_f32(*v).to_f32());
     }
@@ -204,7 +204,7 @@ fn gemm_gpu_profile_matches_reference() {
 }
 
 #[test]
-fn gemm_gpu_profile_with_f16_weights_matches_reference() {
+fn gemm_gpu_profile_with_f16_storage_matches_reference() {
     if !DeviceTraits::of(ctx(KernelProfile::Gpu).device()).shader_f16 {
         eprintln!("the test device has no SHADER_F16: the f16-weight GEMM is not run");
         return;
@@ -212,6 +212,89 @@ fn gemm_gpu_profile_with_f16_weights_matches_reference() {
     for (i, case) in gemm_cases(KernelProfile::Gpu).iter().enumerate() {
         check_gemm(KernelProfile::Gpu, case, true, 250 + i as u64);
     }
+}
+
+/// The Swin MLP with f16 storage (GPU profile): fc1 (GELU) stores its hidden layer as f16, fc2
+/// reads it and adds an f32 residual; both weights f16. Against the reference on the weights
+/// rounded to f16, with the hidden layer rounded to f16 too. Tolerance 3e-5, not 1e-5: the
+/// kernel rounds its f32 hidden value and the reference its f64 one, so a value within f32
+/// error of a rounding boundary lands one f16 step the other way; each such step moves an
+/// output by about 2^-10·|h|·|w2|, near 1e-5 of the largest output at these sizes (measured
+/// 1.0e-5 and 1.3e-5). A reference that leaves fc2's weights or the hidden layer unrounded is
+/// off by 6e-5 to 8e-5 (checked), so the test tells them apart.
+fn check_mlp_f16(m: usize, k: usize, hidden: usize, n: usize, salt: u64) -> f64 {
+    let f16 =
+        |v: &[f32]| -> Vec<f32> { v.iter().map(|&x| half::f16::from_f32(x).to_f32()).collect() };
+    let mut r = rng(salt);
+    let a = values(&mut r, m * k, 1.0);
+    let w1 = values(&mut r, hidden * k, 1.0 / (k as f32).sqrt());
+    let b1 = values(&mut r, hidden, 0.5);
+    let w2 = values(&mut r, n * hidden, 1.0 / (hidden as f32).sqrt());
+    let b2 = values(&mut r, n, 0.5);
+    let res = values(&mut r, m * n, 1.0);
+    let profile = KernelProfile::Gpu;
+    let mut g = Graph::new(profile);
+    g.set_device_traits(DeviceTraits::of(ctx(profile).device()));
+    g.set_f16_storage(true).unwrap();
+    let ta = g.input("a", &[m, k]);
+    let tr = g.input("residual", &[m, n]);
+    let fc1 = gemm::linear_weight(&mut g, "fc1", &w1, hidden, k, Some(&b1)).unwrap();
+    let fc2 = gemm::linear_weight(&mut g, "fc2", &w2, n, hidden, Some(&b2)).unwrap();
+    let gelu = gemm::Epilogue::act(gemm::Act::Gelu);
+    let hidden_dtype = g.hidden_dtype();
+    let h = gemm::linear_as(&mut g, ta, &fc1, gelu, hidden_dtype, "fc1").unwrap();
+    assert_eq!(g.info(h).dtype, dcirnet::graph::DType::F16);
+    let out = gemm::linear(&mut g, h, &fc2, gemm::Epilogue::residual(tr), "fc2").unwrap();
+    g.mark_output(out);
+    let got = run(profile, &g, &[(ta, &a), (tr, &res)], out);
+    let h_ref = f16(&cpu::gemm::linear(
+        &a,
+        &f16(&w1),
+        Some(&b1),
+        true,
+        None,
+        (m, k, hidden),
+    ));
+    let want = cpu::gemm::linear(
+        &h_ref,
+        &f16(&w2),
+        Some(&b2),
+        false,
+        Some(&res),
+        (m, hidden, n),
+    );
+    assert_close(
+        &got,
+        &want,
+        3e-5,
+        &format!("gpu MLP with f16 storage m={m} k={k} hidden={hidden} n={n}"),
+    );
+    cpu::max_rel_error(&got, &want)
+}
+
+#[test]
+fn mlp_with_f16_storage_matches_reference() {
+    if !DeviceTraits::of(ctx(KernelProfile::Gpu).device()).shader_f16 {
+        eprintln!("the test device has no SHADER_F16: the f16-storage MLP is not run");
+        return;
+    }
+    let mut r = rng(280);
+    // fc1 on 128x64 tiles, fc2 split (K = 1024) reading f16 as vec4.
+    let (m, k) = (size(&mut r, 1400, 1500), 4 * size(&mut r, 20, 28));
+    let big = gemm::SplitK::for_problem(KernelProfile::Gpu, m, k, 1024);
+    assert!(big.is_some(), "fc2 of {m}x{k} over 1024 is not split");
+    let e1 = check_mlp_f16(m, k, 1024, k, 281);
+    // fc1 split too (its sum stores f16), and a hidden width that is no multiple of 4 (fc2
+    // reads f16 scalars).
+    let (m, k, hidden) = (
+        size(&mut r, 30, 50),
+        4 * size(&mut r, 130, 140),
+        4 * size(&mut r, 150, 160) + 2,
+    );
+    let split = gemm::SplitK::for_problem(KernelProfile::Gpu, m, hidden, k);
+    assert!(split.is_some(), "fc1 of {m}x{hidden} over {k} is not split");
+    let e2 = check_mlp_f16(m, k, hidden, size(&mut r, 30, 40), 282);
+    eprintln!("f16-storage MLP: max relative error {e1:.2e} and {e2:.2e}");
 }
 
 fn check_layernorm(profile: KernelProfile, subgroups: bool, rows: usize, c: usize, salt: u64) {

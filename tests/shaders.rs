@@ -159,7 +159,7 @@ fn the_networks_dispatch_only_listed_variants_with_their_interfaces() {
                         continue;
                     }
                     let mut options = CompleterOptions::new(size.0, size.1);
-                    options.f16_weights = f16;
+                    options.f16_storage = f16;
                     let traits = DeviceTraits {
                         binding_limit,
                         subgroups,

@@ -8,10 +8,24 @@ const A_LANES: u32 = 4u;
 alias AV = f32;
 const A_LANES: u32 = 1u;
 #endif
+// A_F16 (a plain matrix the GPU profile stores as f16): A read as f16 and widened by `a_at`.
+#ifdef A_F16
+#ifdef AVEC4
+@group(0) @binding(1) var<storage, read> a: array<vec4<f16>>;
+#else
+@group(0) @binding(1) var<storage, read> a: array<f16>;
+#endif
+#else
 @group(0) @binding(1) var<storage, read> a: array<AV>;
+#endif
+
+// Element i of A, in f32.
+fn a_at(i: u32) -> AV {
+    return AV(a[i]);
+}
 // B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns;
-// with F16 stored as f16 (the GPU profile's f16 weights) and widened to f32 where it is read.
-#ifdef F16
+// with B_F16 stored as f16 (the GPU profile's f16 storage) and widened to f32 where it is read.
+#ifdef B_F16
 @group(0) @binding(2) var<storage, read> b: array<vec4<f16>>;
 #else
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;

@@ -58,7 +58,7 @@ pub struct CompleterOptions {
     /// Store the GEMM weights as f16 (default off): half the weight bytes, with activations and
     /// sums in f32. Needs the GPU profile and a device with `SHADER_F16`; the error against
     /// f32 weights is measured by `cargo xtask gpu-check` (notes/gpu-kernels.md).
-    pub f16_weights: bool,
+    pub f16_storage: bool,
 }
 
 impl CompleterOptions {
@@ -70,7 +70,7 @@ impl CompleterOptions {
             depth_range: DepthRange::ANY,
             debug_outputs: false,
             profile: None,
-            f16_weights: false,
+            f16_storage: false,
         }
     }
 
@@ -247,7 +247,7 @@ fn build(
     let (fh, fw) = options.frame;
     let mut g = Graph::new(profile);
     g.set_device_traits(traits);
-    g.set_f16_weights(options.f16_weights)?;
+    g.set_f16_storage(options.f16_storage)?;
     g.set_stage("input");
     let rgb255 = g.input("rgb", &[fh * fw, 3]);
     let depth_in = g.input("depth_raw", &[fh * fw]);

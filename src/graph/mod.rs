@@ -21,6 +21,7 @@ pub use warm_up::{WarmUpEvent, WarmUpStep};
 
 use crate::context::{BindingKind, KernelProfile};
 use crate::error::{Error, Result};
+use crate::shader::KernelKey;
 use std::sync::Arc;
 
 /// One step of the network: a named group of dispatches that writes one or more tensors.
@@ -55,7 +56,7 @@ pub struct Graph {
     nodes: Vec<Node>,
     stage: String,
     device: DeviceTraits,
-    f16_weights: bool,
+    f16_storage: bool,
 }
 
 /// WebGPU's default `max_storage_buffer_binding_size` (128 MiB, lavapipe's too): the binding
@@ -72,7 +73,7 @@ pub struct DeviceTraits {
     /// use subgroup operations).
     pub subgroups: bool,
     /// Whether the device has [`wgpu::Features::SHADER_F16`] (needed by
-    /// [`Graph::set_f16_weights`]).
+    /// [`Graph::set_f16_storage`]).
     pub shader_f16: bool,
 }
 
@@ -107,45 +108,58 @@ impl Graph {
             nodes: Vec::new(),
             stage: String::new(),
             device: DeviceTraits::default(),
-            f16_weights: false,
+            f16_storage: false,
         }
     }
 
-    /// Stores the weights of the GEMM kernels (Linear layers and convolutions) added from now on
-    /// as f16, halving the bytes they read; activations and accumulation stay f32. Only the GPU
-    /// profile has such kernels, and they need a device with [`DeviceTraits::shader_f16`]: an
-    /// error names what is missing.
-    pub fn set_f16_weights(&mut self, on: bool) -> Result<()> {
+    /// f16 storage, for the ops added from now on: the weights of the GEMM kernels (Linear
+    /// layers and convolutions) and the activations that only GEMMs write and read
+    /// ([`Graph::hidden_dtype`]) are stored as f16, halving their bytes; every other tensor,
+    /// and every sum, stays f32. Only the GPU profile has such kernels, and they need a device
+    /// with [`DeviceTraits::shader_f16`]: an error names what is missing.
+    pub fn set_f16_storage(&mut self, on: bool) -> Result<()> {
         if on && self.profile != KernelProfile::Gpu {
             return Err(Error::Argument {
-                name: "f16 weights".into(),
+                name: "f16 storage".into(),
                 reason: format!(
-                    "they need the gpu kernel profile; this graph uses the {} profile",
+                    "it needs the gpu kernel profile; this graph uses the {} profile",
                     self.profile
                 ),
             });
         }
         if on && !self.device.shader_f16 {
             return Err(Error::MissingCapability(
-                "SHADER_F16, which f16 weights need".into(),
+                "SHADER_F16, which f16 storage needs".into(),
             ));
         }
-        self.f16_weights = on;
+        self.f16_storage = on;
         Ok(())
     }
 
-    /// Whether GEMM weights are stored as f16 ([`Graph::set_f16_weights`]).
-    pub fn f16_weights(&self) -> bool {
-        self.f16_weights
+    /// Whether weights and hidden activations are stored as f16 ([`Graph::set_f16_storage`]).
+    pub fn f16_storage(&self) -> bool {
+        self.f16_storage
     }
 
-    /// Stores weight `t` on the device as `dtype` (its data stays f32 on the host).
-    pub fn set_weight_dtype(&mut self, t: TensorId, dtype: DType) -> Result<()> {
+    /// The element type for an activation that only GEMMs write and read (the Swin MLP's hidden
+    /// layer): f16 with [f16 storage](Graph::set_f16_storage), else f32.
+    pub fn hidden_dtype(&self) -> DType {
+        if self.f16_storage {
+            DType::F16
+        } else {
+            DType::F32
+        }
+    }
+
+    /// Stores `t`, a weight or an intermediate, on the device as `dtype` (a weight's data stays
+    /// f32 on the host and is converted at upload). Inputs and outputs stay f32: the host writes
+    /// and reads them.
+    pub fn set_dtype(&mut self, t: TensorId, dtype: DType) -> Result<()> {
         let info = &mut self.tensors[t.0];
-        if !matches!(info.kind, TensorKind::Weight(_)) {
+        if matches!(info.kind, TensorKind::Input) || info.is_output {
             return Err(Error::Tensor {
                 name: info.name.clone(),
-                reason: "only weights can be stored in another element type".into(),
+                reason: "inputs and outputs are f32: the host writes and reads them".into(),
             });
         }
         info.dtype = dtype;
@@ -302,9 +316,38 @@ impl Graph {
     }
 
     /// Nodes in an order where every tensor is written before it is read. Fails on a tensor
-    /// with two writers, an intermediate read but never written, or a cycle.
+    /// with two writers, an intermediate read but never written, a cycle, an output that is not
+    /// f32, or an f16 tensor bound to a kernel without f16 storage.
     pub fn topological_order(&self) -> Result<Vec<usize>> {
+        if let Some(t) = self
+            .tensors
+            .iter()
+            .find(|t| t.is_output && t.dtype != DType::F32)
+        {
+            return Err(Error::Tensor {
+                name: t.name.clone(),
+                reason: "is read back, so it must be f32".into(),
+            });
+        }
         let mut producer: Vec<Option<usize>> = vec![None; self.tensors.len()];
+        for node in &self.nodes {
+            for d in &node.dispatches {
+                let f16 = d.kernel.defines.contains(KernelKey::F16);
+                if let Some(b) = d
+                    .bindings
+                    .iter()
+                    .find(|b| self.tensors[b.tensor.0].dtype == DType::F16 && !f16)
+                {
+                    return Err(Error::Tensor {
+                        name: self.tensors[b.tensor.0].name.clone(),
+                        reason: format!(
+                            "is f16, but '{}' binds it to {}, which reads f32",
+                            node.label, d.kernel
+                        ),
+                    });
+                }
+            }
+        }
         for (i, node) in self.nodes.iter().enumerate() {
             for b in node.dispatches.iter().flat_map(|d| &d.bindings) {
                 if b.kind == BindingKind::Write {

@@ -578,17 +578,24 @@ impl PreparedGraph {
         }
     }
 
-    /// Fills every intermediate and output buffer with `value` (tests poison them with NaN so
-    /// that an element a kernel forgets to write cannot pass).
+    /// Fills every intermediate and output buffer with `value`, in each tensor's element type
+    /// (tests poison them with NaN so that an element a kernel forgets to write cannot pass).
     pub fn poison(&self, queue: &wgpu::Queue, value: f32) {
         for (t, info) in self.tensors.iter().enumerate() {
             if matches!(info.kind, TensorKind::Intermediate) {
                 let loc = self.locations[t].expect("located");
                 let words = (loc.size / 4) as usize;
+                let word = match info.dtype {
+                    DType::F32 => value.to_bits(),
+                    DType::F16 => {
+                        let h = half::f16::from_f32(value).to_bits() as u32;
+                        h | (h << 16)
+                    }
+                };
                 queue.write_buffer(
                     &self.buffers[loc.buffer],
                     loc.offset,
-                    bytemuck::cast_slice(&vec![value; words]),
+                    bytemuck::cast_slice(&vec![word; words]),
                 );
             }
         }

@@ -15,7 +15,7 @@ impl TensorId {
 
 /// Element type in device memory. The engine computes in f32 throughout, as the CSPN++
 /// refinement must (docs/design.md#numerical-conventions); GEMM weights may be stored as f16
-/// ([`Graph::set_f16_weights`](super::Graph::set_f16_weights)) and are widened as they are read.
+/// ([`Graph::set_f16_storage`](super::Graph::set_f16_storage)) and are widened as they are read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DType {
     /// 32-bit float.

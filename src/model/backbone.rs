@@ -10,7 +10,7 @@ use super::WeightStore;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::attention::{window_attention, WindowGrid, RELATIVE_POSITIONS};
-use crate::ops::gemm::{linear, Act, Epilogue};
+use crate::ops::gemm::{linear, linear_as, Act, Epilogue};
 use crate::ops::layernorm::{layer_norm, normalize, EPS};
 use crate::ops::space_to_depth::space_to_depth;
 
@@ -316,7 +316,9 @@ fn swin_block(
     let x = linear(g, attn, &proj, Epilogue::residual(x), &b.proj.name)?;
     let y = normalize(g, x, c, EPS, &b.norm2.name)?;
     let fc1 = layers::norm_linear(g, store, &b.norm2, &b.fc1, None)?;
-    let y = linear(g, y, &fc1, Epilogue::act(Act::Gelu), &b.fc1.name)?;
+    // The hidden layer, 4C wide, is read by fc2 alone: f16 where the graph stores it so.
+    let hidden = g.hidden_dtype();
+    let y = linear_as(g, y, &fc1, Epilogue::act(Act::Gelu), hidden, &b.fc1.name)?;
     let fc2 = layers::linear(g, store, &b.fc2, None)?;
     linear(g, y, &fc2, Epilogue::residual(x), &b.fc2.name)
 }

@@ -499,6 +499,9 @@ pub fn conv2d_cat(
             cvec4: n % 4 == 0,
             tile: gemm::GpuTile::for_problem(m, n),
             b_f16: g.info(w.w).dtype == DType::F16,
+            // Conv maps stay f32.
+            a_f16: false,
+            c_f16: false,
         };
         let (bias, residual) = if last {
             (w.bias, spec.residual)

@@ -93,10 +93,10 @@ pub fn linear_weight_packed(
     Ok(LinearWeight { w, bias, k, n })
 }
 
-/// Stores a packed B as the graph asks ([`Graph::set_f16_weights`]).
+/// Stores a packed B as the graph asks ([`Graph::set_f16_storage`]).
 pub fn store_b(g: &mut Graph, b: TensorId) -> Result<()> {
-    if g.f16_weights() {
-        g.set_weight_dtype(b, DType::F16)?;
+    if g.f16_storage() {
+        g.set_dtype(b, DType::F16)?;
     }
     Ok(())
 }
@@ -278,8 +278,12 @@ pub struct Variant {
     pub cvec4: bool,
     /// The GPU profile's tile ([`GpuTile::for_problem`] of C's shape).
     pub tile: GpuTile,
-    /// B stored as f16 (GPU profile, [`Graph::set_f16_weights`]).
+    /// B stored as f16 (GPU profile, [`Graph::set_f16_storage`]).
     pub b_f16: bool,
+    /// A stored as f16 (GPU profile, a plain matrix: [`Graph::hidden_dtype`]).
+    pub a_f16: bool,
+    /// C stored as f16 (GPU profile).
+    pub c_f16: bool,
 }
 
 impl Variant {
@@ -289,13 +293,13 @@ impl Variant {
     /// # Panics
     /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it (the graph
     /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), and on f16 weights
-    /// in the CPU profile ([`Graph::set_f16_weights`] refuses them).
+    /// in the CPU profile ([`Graph::set_f16_storage`] refuses them).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();
         match profile {
             KernelProfile::Cpu => {
                 assert!(
-                    self.a != AMode::Resample && !self.b_f16,
+                    self.a != AMode::Resample && !(self.b_f16 || self.a_f16 || self.c_f16),
                     "the CPU profile has no resampling or f16 GEMM"
                 );
                 d.set("TM", CPU_TM as u32)
@@ -309,7 +313,10 @@ impl Variant {
                     .flag_if("RESAMPLE", self.a == AMode::Resample)
                     .set("TM4", self.tile.tm / 4)
                     .set("TN4", self.tile.tn / 4)
-                    .flag_if(KernelKey::F16, self.b_f16);
+                    .flag_if("A_F16", self.a_f16)
+                    .flag_if("B_F16", self.b_f16)
+                    .flag_if("C_F16", self.c_f16)
+                    .flag_if(KernelKey::F16, self.b_f16 || self.a_f16 || self.c_f16);
                 KernelKey::new("gemm_gpu", d)
             }
         }
@@ -495,22 +502,23 @@ pub fn dispatches(
         AMode::Matrix => params.k as usize,
         AMode::Im2col | AMode::Resample => (params.ntaps * params.k) as usize,
     };
-    // A GEMM kernel always declares the bias and residual; where a dispatch has none, B (read
-    // by the same dispatch) is bound instead and never read, its parameters saying so.
-    let epilogue = |d: Dispatch| {
-        d.bind(slot::BIAS, ops.bias.unwrap_or(ops.b))
-            .bind(slot::RESIDUAL, ops.residual.unwrap_or(ops.b))
+    // A GEMM kernel always declares the bias and residual; where a dispatch has none, a tensor
+    // the same dispatch reads (`filler`) is bound instead and never read, its parameters saying
+    // so.
+    let epilogue = |d: Dispatch, filler: TensorId| {
+        d.bind(slot::BIAS, ops.bias.unwrap_or(filler))
+            .bind(slot::RESIDUAL, ops.residual.unwrap_or(filler))
     };
-    let gemm = |params: &GemmParams, c: TensorId, splits: u32| {
+    let gemm = |variant: Variant, params: &GemmParams, c: TensorId, splits: u32| {
         let [x, y, _] = workgroups(profile, m, n);
         let d = Dispatch::new(variant.key(profile), [x, y, splits])
             .params(params)
             .bind(slot::A, ops.a)
             .bind(slot::B, ops.b);
-        epilogue(d).bind(slot::C, c)
+        epilogue(d, ops.b).bind(slot::C, c)
     };
     let Some(split) = SplitK::for_problem(profile, m, n, depth) else {
-        return vec![gemm(&params, ops.c, 1)];
+        return vec![gemm(variant, &params, ops.c, 1)];
     };
     let partial = g.tensor(
         &format!("{label}.split_k"),
@@ -522,21 +530,29 @@ pub fn dispatches(
         splits: split.splits as u32,
         ..params
     };
-    let sum = Dispatch::new(split_k_sum_kernel(), grid(groups(m * n, 256)))
+    let sum = Dispatch::new(split_k_sum_kernel(variant.c_f16), grid(groups(m * n, 256)))
         .params(&GemmParams {
             splits: split.splits as u32,
             ..params
         })
         .bind(slot::PARTIAL, partial);
+    // The parts are f32 whatever C is.
+    let part_variant = Variant {
+        c_f16: false,
+        ..variant
+    };
     vec![
-        gemm(&parts, partial, split.splits as u32),
-        epilogue(sum).bind(slot::C, ops.c),
+        gemm(part_variant, &parts, partial, split.splits as u32),
+        epilogue(sum, partial).bind(slot::C, ops.c),
     ]
 }
 
-/// The kernel that adds a split-K GEMM's parts (`shaders/gemm_split_k.wgsl`).
-pub fn split_k_sum_kernel() -> KernelKey {
-    KernelKey::new("gemm_split_k", Defines::new())
+/// The kernel that adds a split-K GEMM's parts (`shaders/gemm_split_k.wgsl`); `c_f16`: C is
+/// stored as f16.
+pub fn split_k_sum_kernel(c_f16: bool) -> KernelKey {
+    let mut d = Defines::new();
+    d.flag_if("C_F16", c_f16).flag_if(KernelKey::F16, c_f16);
+    KernelKey::new("gemm_split_k", d)
 }
 
 fn split_k_sum_interface() -> KernelInterface {
@@ -547,30 +563,49 @@ fn split_k_sum_interface() -> KernelInterface {
 /// weight types (f16 in the GPU profile only).
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
     let mut list = Vec::new();
-    let mut each = |a, avec4, cvec4, tile, b_f16| {
-        list.push(Variant {
-            a,
-            avec4,
-            cvec4,
-            tile,
-            b_f16,
-        })
+    let plain = Variant {
+        a: AMode::Im2col,
+        avec4: false,
+        cvec4: false,
+        tile: GpuTile::SMALLEST,
+        b_f16: false,
+        a_f16: false,
+        c_f16: false,
     };
     match profile {
         KernelProfile::Cpu => {
             // The tile is the GPU kernel's, ignored by the CPU key.
             for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
-                each(AMode::Im2col, avec4, cvec4, GpuTile::SMALLEST, false);
+                list.push(Variant {
+                    avec4,
+                    cvec4,
+                    ..plain
+                });
             }
         }
         KernelProfile::Gpu => {
+            let bits = [false, true];
             for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
-                for (avec4, tile, b_f16) in [false, true].into_iter().flat_map(|v| {
+                // f16 activations are read and written by plain matrix GEMMs only.
+                let f16_activations: &[bool] = if a == AMode::Matrix { &bits } else { &[false] };
+                for (avec4, tile, b_f16) in bits.into_iter().flat_map(|v| {
                     GpuTile::ALL
                         .into_iter()
-                        .flat_map(move |t| [(v, t, false), (v, t, true)])
+                        .flat_map(move |t| bits.map(|f| (v, t, f)))
                 }) {
-                    each(a, avec4, false, tile, b_f16);
+                    for &a_f16 in f16_activations {
+                        for &c_f16 in f16_activations {
+                            list.push(Variant {
+                                a,
+                                avec4,
+                                tile,
+                                b_f16,
+                                a_f16,
+                                c_f16,
+                                ..plain
+                            });
+                        }
+                    }
                 }
             }
         }
@@ -590,10 +625,12 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
         })
         .collect();
     if profile == KernelProfile::Gpu {
-        v.push(KernelVariant {
-            key: split_k_sum_kernel(),
-            interface: split_k_sum_interface(),
-        });
+        for c_f16 in [false, true] {
+            v.push(KernelVariant {
+                key: split_k_sum_kernel(c_f16),
+                interface: split_k_sum_interface(),
+            });
+        }
     }
     v
 }
@@ -604,6 +641,20 @@ pub fn linear(
     a: TensorId,
     w: &LinearWeight,
     epilogue: Epilogue,
+    label: &str,
+) -> Result<TensorId> {
+    linear_as(g, a, w, epilogue, DType::F32, label)
+}
+
+/// [`linear`] with its result stored as `dtype`: f16 (the GPU profile with
+/// [f16 storage](Graph::set_f16_storage)) for an activation that only GEMMs read, such as the
+/// MLP's hidden layer ([`Graph::hidden_dtype`]).
+pub fn linear_as(
+    g: &mut Graph,
+    a: TensorId,
+    w: &LinearWeight,
+    epilogue: Epilogue,
+    dtype: DType,
     label: &str,
 ) -> Result<TensorId> {
     let Epilogue { act, residual } = epilogue;
@@ -628,6 +679,7 @@ pub fn linear(
     }
     let layout = g.info(a).layout;
     let out = g.tensor(label, &out_shape, layout);
+    g.set_dtype(out, dtype)?;
     let ldb = g.shape(w.w)[1];
     let variant = Variant {
         a: AMode::Matrix,
@@ -635,6 +687,8 @@ pub fn linear(
         cvec4: w.n.is_multiple_of(4),
         tile: GpuTile::for_problem(m, w.n),
         b_f16: g.info(w.w).dtype == DType::F16,
+        a_f16: g.info(a).dtype == DType::F16,
+        c_f16: dtype == DType::F16,
     };
     let params =
         GemmParams::new(m, w.n, k, ldb).with_epilogue(w.bias.is_some(), act, residual.is_some());

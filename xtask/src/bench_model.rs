@@ -61,12 +61,12 @@ pub(crate) fn bench_engine(
     net: &DcirNet,
     (h, w): (usize, usize),
     runs: usize,
-    f16_weights: bool,
+    f16_storage: bool,
 ) -> Result<EngineRow, String> {
     let e = |e: dcirnet::Error| e.to_string();
     let t = Instant::now();
     let options = CompleterOptions {
-        f16_weights,
+        f16_storage,
         ..CompleterOptions::at_frame_size(h, w)
     };
     let completer = DepthCompleter::new(ctx, net, &options).map_err(e)?;

@@ -150,36 +150,36 @@ fn weights_of(config: &str, o: &Options) -> PathBuf {
 
 /// Golden checks of one configuration; returns (case, worst error, passed) rows.
 /// The GPU profile against the goldens in `files`: (case, worst error, within the tolerance).
-/// With `f16_weights` the errors are measured, not held to the tolerance (f16 rounding of the
+/// With `f16_storage` the errors are measured, not held to the tolerance (f16 rounding of the
 /// weights alone is up to 2^-11, about 4.9e-4, of each weight), and the case names say so.
 fn goldens(
     ctx: &GpuContext,
     net: &DcirNet,
     files: &[((usize, usize), PathBuf)],
     config: &str,
-    f16_weights: bool,
+    f16_storage: bool,
     log: &mut Log,
 ) -> Result<Vec<(String, f64, bool)>, String> {
     let mut rows = Vec::new();
-    let what = if f16_weights { ", f16 weights" } else { "" };
+    let what = if f16_storage { ", f16 storage" } else { "" };
     for ((h, w), file) in files {
         let gold = WeightStore::open(file).map_err(|e| e.to_string())?;
         let t = Instant::now();
         let options = CompleterOptions {
             profile: Some(KernelProfile::Gpu),
-            f16_weights,
+            f16_storage,
             ..CompleterOptions::at_frame_size(*h, *w)
         };
         let run = GoldenRun::with_options(ctx, net, &gold, options).map_err(|e| e.to_string())?;
         let errors = run.errors(&gold).map_err(|e| e.to_string())?;
         let worst = errors.iter().map(|e| e.1).fold(0.0, f64::max);
         let detail: Vec<String> = errors.iter().map(|(n, e)| format!("{n} {e:.2e}")).collect();
-        let ok = f16_weights || errors.iter().all(|e| e.1 <= TOLERANCE);
+        let ok = f16_storage || errors.iter().all(|e| e.1 <= TOLERANCE);
         log.line(&format!(
             "golden {config} {h}x{w} (gpu profile{what}, {:.1} s): {} -> {}",
             t.elapsed().as_secs_f64(),
             detail.join(", "),
-            if f16_weights {
+            if f16_storage {
                 "measured"
             } else if ok {
                 "ok"
@@ -357,7 +357,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
     if f16 {
         f16_checks.extend(goldens(&ctx, &tiny, &tiny_files, "tiny", true, &mut log)?);
     } else {
-        log.line("f16 weights: skipped (the device has no SHADER_F16)");
+        log.line("f16 storage: skipped (the device has no SHADER_F16)");
     }
     let mut configs = o.configs.clone();
     if o.paper {
@@ -414,7 +414,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             if f16 {
                 let r = bench_engine(&ctx, &net, size, o.runs, true)?;
                 log.line(&format!(
-                    "{config} {}x{} f16 weights: warm median {:.3} ms (min {:.3}, max {:.3}); graph memory {:.1} MB",
+                    "{config} {}x{} f16 storage: warm median {:.3} ms (min {:.3}, max {:.3}); graph memory {:.1} MB",
                     size.0,
                     size.1,
                     r.warm_median_s * 1e3,
@@ -492,7 +492,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         for (size, engine) in mine_f16 {
             rows.push(Row {
-                config: format!("{config}, f16 weights"),
+                config: format!("{config}, f16 storage"),
                 size,
                 engine,
                 torch: Vec::new(),
@@ -548,7 +548,7 @@ fn summary(
     if !f16_checks.is_empty() {
         let _ = writeln!(
             t,
-            "\n| golden with f16 weights (measured, not held to the tolerance) | worst rel err |\n|---|---:|"
+            "\n| golden with f16 storage (measured, not held to the tolerance) | worst rel err |\n|---|---:|"
         );
         for (case, err, _) in f16_checks {
             let _ = writeln!(t, "| {case} | {err:.2e} |");

@@ -81,12 +81,12 @@ fn the_dry_run_checks_the_gpu_profile_and_prints_the_table_last() {
     if log.contains("SHADER_F16 yes (in use: true)") {
         let row = summary
             .lines()
-            .find(|l| l.starts_with("| tiny 126x224, f16 weights |"))
+            .find(|l| l.starts_with("| tiny 126x224, f16 storage |"))
             .unwrap_or_else(|| panic!("no f16 golden row: {summary}"));
         let err: f64 = row.split('|').nth(2).unwrap().trim().parse().unwrap();
         assert!(err > 1e-4 && err < 5e-2, "{row}");
         assert!(
-            summary.contains("| tiny, f16 weights | 126x224 |"),
+            summary.contains("| tiny, f16 storage | 126x224 |"),
             "{summary}"
         );
     }
