@@ -55,9 +55,10 @@ pub struct CompleterOptions {
     pub debug_outputs: bool,
     /// Force a kernel profile (default: the context's).
     pub profile: Option<KernelProfile>,
-    /// Store the GEMM weights as f16 (default off): half the weight bytes, with activations and
-    /// sums in f32. Needs the GPU profile and a device with `SHADER_F16`; the error against
-    /// f32 weights is measured by `cargo xtask gpu-check` (notes/gpu-kernels.md).
+    /// f16 storage (default off): the GEMM weights and the Swin MLP's hidden layer are stored as
+    /// f16, halving their bytes; every other tensor and every sum stays f32. Needs the GPU
+    /// profile and a device with `SHADER_F16`; its error against the reference is measured by
+    /// `cargo xtask gpu-check` (notes/gpu-kernels.md).
     pub f16_storage: bool,
 }
 

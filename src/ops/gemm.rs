@@ -292,7 +292,7 @@ impl Variant {
     ///
     /// # Panics
     /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it (the graph
-    /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), and on f16 weights
+    /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), and on f16 storage
     /// in the CPU profile ([`Graph::set_f16_storage`] refuses them).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();

@@ -65,7 +65,7 @@ impl GoldenRun {
     }
 
     /// The same with `options` (frame and network at the golden's size, a profile, perhaps
-    /// f16 weights); the debug outputs are read back whatever `options` says.
+    /// f16 storage); the debug outputs are read back whatever `options` says.
     pub fn with_options(
         ctx: &GpuContext,
         net: &DcirNet,
