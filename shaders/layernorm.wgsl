@@ -4,7 +4,7 @@
 // workgroup per row with a tree reduction in workgroup memory (GPUs); with SUBGROUP (devices with
 // subgroups) each subgroup reduces its lanes with subgroupAdd and one barrier joins the subgroups'
 // sums (two barriers a sum instead of the tree's eight). VEC4: rows read as vec4 (C % 4 == 0).
-// NOAFFINE: no γ and β (they are folded into the Linear that follows).
+// NOAFFINE: no γ and β (they are folded into the Linear that follows). Y_F16: y stored as f16.
 #import grid
 
 struct Params {
@@ -17,7 +17,17 @@ struct Params {
 @group(0) @binding(0) var<uniform> p: Params;
 #import lanes
 @group(0) @binding(1) var<storage, read> x: array<V>;
-@group(0) @binding(5) var<storage, read_write> y: array<V>;
+// Y_F16 (the GPU profile's f16 storage, for a result only GEMMs read): y stored as f16.
+#ifdef Y_F16
+#ifdef VEC4
+alias YT = vec4<f16>;
+#else
+alias YT = f16;
+#endif
+#else
+alias YT = V;
+#endif
+@group(0) @binding(5) var<storage, read_write> y: array<YT>;
 #ifndef NOAFFINE
 @group(0) @binding(2) var<storage, read> gamma: array<V>;
 @group(0) @binding(3) var<storage, read> beta: array<V>;
@@ -66,7 +76,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let rstd = 1.0 / sqrt(q / f32(p.c) + p.eps);
     for (var i = 0u; i < n; i++) {
-        y[base + i] = affine((x[base + i] - mean) * rstd, i);
+        y[base + i] = YT(affine((x[base + i] - mean) * rstd, i));
     }
 }
 #else
@@ -138,7 +148,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let rstd = 1.0 / sqrt(workgroup_sum(q, t) / f32(p.c) + p.eps);
     for (var i = t; i < n; i += 64u) {
-        y[base + i] = affine((x[base + i] - mean) * rstd, i);
+        y[base + i] = YT(affine((x[base + i] - mean) * rstd, i));
     }
 }
 #endif

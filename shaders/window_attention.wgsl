@@ -25,14 +25,25 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
+// IO_F16 (the GPU profile's f16 storage): qkv and out stored as f16, widened as they are read.
+#ifdef IO_F16
+alias IO4 = vec4<f16>;
+#else
+alias IO4 = vec4<f32>;
+#endif
 // [h·w, 3C]: q | k | v, head-major inside each.
-@group(0) @binding(1) var<storage, read> qkv: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read> qkv: array<IO4>;
 // [169, heads]
 @group(0) @binding(2) var<storage, read> rpb: array<f32>;
 // [3C]: the qkv bias, for padded keys.
 @group(0) @binding(3) var<storage, read> qkv_bias: array<vec4<f32>>;
 // [h·w, C]
-@group(0) @binding(5) var<storage, read_write> out: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> out: array<IO4>;
+
+// qkv's vec4 i, in f32.
+fn qkv_at(i: u32) -> vec4<f32> {
+    return vec4<f32>(qkv[i]);
+}
 
 const WS: u32 = 7u;
 const NONE: u32 = 0xffffffffu;
@@ -87,8 +98,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let d = hofs + e % ${HD4}u;
         let ktok = token_at(wr + j / WS, wc + j % WS);
         if (ktok != NONE) {
-            k_win[e] = qkv[ktok * row4 + c4 + d];
-            v_win[e] = qkv[ktok * row4 + 2u * c4 + d];
+            k_win[e] = qkv_at(ktok * row4 + c4 + d);
+            v_win[e] = qkv_at(ktok * row4 + 2u * c4 + d);
         } else {
             k_win[e] = qkv_bias[c4 + d];
             v_win[e] = qkv_bias[2u * c4 + d];
@@ -107,7 +118,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     }
     let qbase = qtok * row4 + hofs;
 #for D in 0..HD4
-    let q${D} = qkv[qbase + ${D}u];
+    let q${D} = qkv_at(qbase + ${D}u);
 #endfor
 #ifndef WORKGROUP_KV
     // Score of a padded key (k = b_k), the same for every padded key.
@@ -135,7 +146,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             let kb = ktok * row4 + c4 + hofs;
             score = 0.0;
 #for D in 0..HD4
-            score += dot(q${D}, qkv[kb + ${D}u]);
+            score += dot(q${D}, qkv_at(kb + ${D}u));
 #endfor
         }
 #endif
@@ -162,7 +173,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         if (ktok != NONE) {
             let vb = ktok * row4 + 2u * c4 + hofs;
 #for D in 0..HD4
-            o${D} += e * qkv[vb + ${D}u];
+            o${D} += e * qkv_at(vb + ${D}u);
 #endfor
         } else {
 #for D in 0..HD4
@@ -174,6 +185,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let inv_sum = 1.0 / sum;
     let obase = qtok * c4 + hofs;
 #for D in 0..HD4
-    out[obase + ${D}u] = o${D} * inv_sum;
+    out[obase + ${D}u] = IO4(o${D} * inv_sum);
 #endfor
 }

@@ -441,6 +441,128 @@ fn window_attention_matches_reference_in_both_profiles() {
     }
 }
 
+/// `x` as f16 storage keeps it: rounded to f16 (nearest even) and widened.
+fn to_f16(x: &[f32]) -> Vec<f32> {
+    x.iter().map(|&v| half::f16::from_f32(v).to_f32()).collect()
+}
+
+/// An f16 tensor `t` (`[rows, c]`) read back as f32 through an identity Linear: exact, since its
+/// f16 weights are 0 and 1 and its sums f32.
+fn read_back(g: &mut Graph, t: dcirnet::graph::TensorId, c: usize) -> dcirnet::graph::TensorId {
+    let eye: Vec<f32> = (0..c * c)
+        .map(|i| if i / c == i % c { 1.0 } else { 0.0 })
+        .collect();
+    let w = gemm::linear_weight(g, "eye", &eye, c, c, None).unwrap();
+    let out = gemm::linear(g, t, &w, gemm::Epilogue::default(), "read back").unwrap();
+    g.mark_output(out);
+    out
+}
+
+/// Each f16 result is the f16 rounding of the reference value, or, where the kernel's f32 value
+/// and the reference's f64 one straddle a rounding boundary, within one f16 step of it; at most
+/// 1 in 100 such.
+fn assert_f16_rounded(got: &[f32], want: &[f32], case: &str) {
+    assert_eq!(got.len(), want.len(), "{case}");
+    let mut off = 0;
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        let r = half::f16::from_f32(w);
+        if g == r.to_f32() {
+            continue;
+        }
+        let step = (half::f16::from_bits(r.to_bits() + 1).to_f32() - r.to_f32()).abs();
+        assert!(
+            (g - w).abs() <= step,
+            "{case}: element {i} is {g}, the reference {w} rounds to {}",
+            r.to_f32()
+        );
+        off += 1;
+    }
+    assert!(
+        off * 100 <= got.len(),
+        "{case}: {off} of {} elements off the reference's rounding",
+        got.len()
+    );
+}
+
+/// The GPU profile's f16 storage in LayerNorm (its result stored as f16) and in the window
+/// attention (qkv read and its output stored as f16), against the references on f16-rounded
+/// inputs, rounded to f16.
+#[test]
+fn layernorm_and_attention_with_f16_storage_round_as_the_reference() {
+    let profile = KernelProfile::Gpu;
+    let traits = DeviceTraits::of(ctx(profile).device());
+    if !traits.shader_f16 {
+        eprintln!("the test device has no SHADER_F16: f16 LayerNorm and attention are not run");
+        return;
+    }
+    let graph = || {
+        let mut g = Graph::new(profile);
+        g.set_device_traits(traits);
+        g.set_f16_storage(true).unwrap();
+        g
+    };
+    let mut r = rng(700);
+    for (rows, c) in [
+        (size(&mut r, 100, 300), 96),
+        (size(&mut r, 20, 90), 4 * size(&mut r, 5, 20) + 3),
+    ] {
+        let x: Vec<f32> = values(&mut r, rows * c, 2.0)
+            .iter()
+            .map(|v| v + 1.0)
+            .collect();
+        let mut g = graph();
+        let tx = g.input("x", &[rows, c]);
+        let dtype = g.hidden_dtype();
+        let y = layernorm::normalize_as(&mut g, tx, c, layernorm::EPS, dtype, "ln").unwrap();
+        let out = read_back(&mut g, y, c);
+        let got = run(profile, &g, &[(tx, &x)], out);
+        let (ones, zeros) = (vec![1.0; c], vec![0.0; c]);
+        let want = cpu::layernorm::layer_norm(&x, &ones, &zeros, c, layernorm::EPS);
+        assert_f16_rounded(&got, &want, &format!("f16 layernorm rows={rows} c={c}"));
+    }
+    for ((h, w), shift, heads, head_dim) in [
+        ((size(&mut r, 8, 20), size(&mut r, 8, 27)), 3, 2, 32),
+        ((7, 7), 0, 1, 16),
+    ] {
+        let c = heads * head_dim;
+        let qkv = values(&mut r, h * w * 3 * c, 1.0);
+        let bias = values(&mut r, 3 * c, 1.0);
+        let table = values(&mut r, 169 * heads, 2.0);
+        let mut g = graph();
+        let tq = g.input("qkv", &[h * w, 3 * c]);
+        let dtype = g.hidden_dtype();
+        // qkv rounded to f16 on its way in, as the qkv Linear stores it.
+        let tq16 = {
+            let eye: Vec<f32> = (0..9 * c * c)
+                .map(|i| if i / (3 * c) == i % (3 * c) { 1.0 } else { 0.0 })
+                .collect();
+            let wq = gemm::linear_weight(&mut g, "eye3", &eye, 3 * c, 3 * c, None).unwrap();
+            gemm::linear_as(&mut g, tq, &wq, gemm::Epilogue::default(), dtype, "qkv").unwrap()
+        };
+        let layout = dcirnet::graph::Layout::RowMajor;
+        let tb = g
+            .weight("qkv.bias", &[3 * c], layout, bias.clone())
+            .unwrap();
+        let tt = g
+            .weight("rpb", &[169, heads], layout, table.clone())
+            .unwrap();
+        let grid = dcirnet::ops::attention::WindowGrid { h, w, shift };
+        let attn =
+            dcirnet::ops::attention::window_attention(&mut g, tq16, tb, tt, heads, grid, "attn")
+                .unwrap();
+        assert_eq!(g.info(attn).dtype, dcirnet::graph::DType::F16);
+        let out = read_back(&mut g, attn, c);
+        let got = run(profile, &g, &[(tq, &qkv)], out);
+        let want =
+            cpu::attention::window_attention(&to_f16(&qkv), &bias, &table, heads, h, w, shift);
+        assert_f16_rounded(
+            &got,
+            &want,
+            &format!("f16 attention {h}x{w} heads={heads}x{head_dim} shift={shift}"),
+        );
+    }
+}
+
 #[test]
 fn space_to_depth_matches_reference() {
     let mut r = rng(600);

@@ -113,9 +113,9 @@ impl Graph {
     }
 
     /// f16 storage, for the ops added from now on: the weights of the GEMM kernels (Linear
-    /// layers and convolutions) and the activations that only GEMMs write and read
-    /// ([`Graph::hidden_dtype`]) are stored as f16, halving their bytes; every other tensor,
-    /// and every sum, stays f32. Only the GPU profile has such kernels, and they need a device
+    /// layers and convolutions) and the activations that only GEMMs and the window attention
+    /// read ([`Graph::hidden_dtype`]) are stored as f16, halving their bytes; every other
+    /// tensor, and every sum, stays f32. Only the GPU profile has such kernels, and they need a device
     /// with [`DeviceTraits::shader_f16`]: an error names what is missing.
     pub fn set_f16_storage(&mut self, on: bool) -> Result<()> {
         if on && self.profile != KernelProfile::Gpu {
@@ -141,8 +141,10 @@ impl Graph {
         self.f16_storage
     }
 
-    /// The element type for an activation that only GEMMs write and read (the Swin MLP's hidden
-    /// layer): f16 with [f16 storage](Graph::set_f16_storage), else f32.
+    /// The element type for an activation that only GEMMs and the window attention read (in a
+    /// Swin block: the LayerNorms' results, qkv, the attention's output and the MLP's hidden
+    /// layer; the patch merging's LayerNorm): f16 with [f16 storage](Graph::set_f16_storage),
+    /// else f32.
     pub fn hidden_dtype(&self) -> DType {
         if self.f16_storage {
             DType::F16

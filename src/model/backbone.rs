@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::attention::{window_attention, WindowGrid, RELATIVE_POSITIONS};
 use crate::ops::gemm::{linear, linear_as, Act, Epilogue};
-use crate::ops::layernorm::{layer_norm, normalize, EPS};
+use crate::ops::layernorm::{layer_norm, normalize_as, EPS};
 use crate::ops::space_to_depth::space_to_depth;
 
 /// The RGB branch's path in the state dict.
@@ -227,7 +227,9 @@ fn patch_merging(
 ) -> Result<TensorId> {
     let name = &ds.name;
     let merged = space_to_depth(g, x, hw, 2, &format!("{name}.gather"))?;
-    let merged = normalize(g, merged, 4 * c, EPS, &ds.norm.name)?;
+    // Read by the reduction alone: f16 where the graph stores it so.
+    let hidden = g.hidden_dtype();
+    let merged = normalize_as(g, merged, 4 * c, EPS, hidden, &ds.norm.name)?;
     let reduction = layers::norm_linear(g, store, &ds.norm, &ds.reduction, None)?;
     linear(
         g,
@@ -295,11 +297,14 @@ fn swin_block(
     let c = b.qkv.k;
     let head_dim = c / heads;
     // norm1's affine is folded into qkv, norm2's into fc1; q is scaled by head_dim^-0.5 inside
-    // the qkv weights (the first C outputs).
-    let y = normalize(g, x, c, EPS, &b.norm1.name)?;
+    // the qkv weights (the first C outputs). What only GEMMs and the attention read (the norms'
+    // results, qkv, the attention's output and the MLP's hidden layer) is f16 where the graph
+    // stores it so; the residual stream x stays f32.
+    let hidden = g.hidden_dtype();
+    let y = normalize_as(g, x, c, EPS, hidden, &b.norm1.name)?;
     let scale = (head_dim as f32).powf(-0.5);
     let qkv_w = layers::norm_linear(g, store, &b.norm1, &b.qkv, Some((c, scale)))?;
-    let qkv = linear(g, y, &qkv_w, Epilogue::default(), &b.qkv.name)?;
+    let qkv = linear_as(g, y, &qkv_w, Epilogue::default(), hidden, &b.qkv.name)?;
     let table = layers::shared(g, store, &b.relative_position_bias_table)?;
     // Padded tokens are zero *after* norm1, so their k and v are qkv's own bias (not the folded one).
     let bias = layers::shared(g, store, &b.qkv_bias)?;
@@ -314,10 +319,8 @@ fn swin_block(
     )?;
     let proj = layers::linear(g, store, &b.proj, None)?;
     let x = linear(g, attn, &proj, Epilogue::residual(x), &b.proj.name)?;
-    let y = normalize(g, x, c, EPS, &b.norm2.name)?;
+    let y = normalize_as(g, x, c, EPS, hidden, &b.norm2.name)?;
     let fc1 = layers::norm_linear(g, store, &b.norm2, &b.fc1, None)?;
-    // The hidden layer, 4C wide, is read by fc2 alone: f16 where the graph stores it so.
-    let hidden = g.hidden_dtype();
     let y = linear_as(g, y, &fc1, Epilogue::act(Act::Gelu), hidden, &b.fc1.name)?;
     let fc2 = layers::linear(g, store, &b.fc2, None)?;
     linear(g, y, &fc2, Epilogue::residual(x), &b.fc2.name)

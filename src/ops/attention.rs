@@ -4,7 +4,7 @@
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
-use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::graph::{grid, groups, DType, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
 use bytemuck::{Pod, Zeroable};
 
@@ -77,11 +77,15 @@ pub mod slot {
     pub const OUT: Slot = Slot::write(5);
 }
 
-fn kernel(head_dim: usize, profile: KernelProfile) -> KernelKey {
+/// The attention kernel; `f16`: qkv and the output stored as f16 (the GPU profile's
+/// [f16 storage](Graph::set_f16_storage)).
+fn kernel(head_dim: usize, profile: KernelProfile, f16: bool) -> KernelKey {
     let mut d = Defines::new();
     d.set("HD", head_dim as u32)
         .set("HD4", (head_dim / 4) as u32)
-        .flag_if("WORKGROUP_KV", profile == KernelProfile::Gpu);
+        .flag_if("WORKGROUP_KV", profile == KernelProfile::Gpu)
+        .flag_if("IO_F16", f16)
+        .flag_if(KernelKey::F16, f16);
     KernelKey::new("window_attention", d)
 }
 
@@ -89,7 +93,14 @@ fn kernel(head_dim: usize, profile: KernelProfile) -> KernelKey {
 pub fn variants() -> Vec<KernelVariant> {
     KernelProfile::ALL
         .into_iter()
-        .flat_map(|profile| [kernel(32, profile), kernel(16, profile)])
+        .flat_map(|profile| {
+            let f16: &[bool] = match profile {
+                KernelProfile::Cpu => &[false],
+                KernelProfile::Gpu => &[false, true],
+            };
+            f16.iter()
+                .flat_map(move |&f| [kernel(32, profile, f), kernel(16, profile, f)])
+        })
         .map(|key| KernelVariant {
             key,
             interface: KernelInterface::new::<WindowAttentionParams>(&[
@@ -104,7 +115,8 @@ pub fn variants() -> Vec<KernelVariant> {
 
 /// Window attention over `qkv` `[h·w, 3C]` (q pre-scaled by `head_dim^-0.5`), with the relative
 /// position bias table `rpb` `[RELATIVE_POSITIONS, heads]` and the qkv bias `[3C]` (the k and v of padded
-/// tokens). Returns the attention output `[h·w, C]` before the output projection.
+/// tokens). Returns the attention output `[h·w, C]` before the output projection, stored as qkv
+/// is (f16 under the GPU profile's f16 storage, for the projection GEMM to read).
 pub fn window_attention(
     g: &mut Graph,
     qkv: TensorId,
@@ -142,6 +154,8 @@ pub fn window_attention(
     }
     let head_dim = c / heads;
     let out = g.tensor(label, &[h * w, c], Layout::Hwc);
+    let dtype = g.info(qkv).dtype;
+    g.set_dtype(out, dtype)?;
     let profile = g.profile();
     let window_heads = grid_.windows() * heads;
     let (total, workgroups) = match profile {
@@ -151,21 +165,24 @@ pub fn window_attention(
         }
         KernelProfile::Gpu => (window_heads, window_heads as u32),
     };
-    let d = Dispatch::new(kernel(head_dim, profile), grid(workgroups))
-        .params(&WindowAttentionParams {
-            h: h as u32,
-            w: w as u32,
-            hp: grid_.hp() as u32,
-            wp: grid_.wp() as u32,
-            c: c as u32,
-            heads: heads as u32,
-            shift: shift as u32,
-            total: total as u32,
-        })
-        .bind(slot::QKV, qkv)
-        .bind(slot::RPB, rpb)
-        .bind(slot::QKV_BIAS, qkv_bias)
-        .bind(slot::OUT, out);
+    let d = Dispatch::new(
+        kernel(head_dim, profile, dtype == DType::F16),
+        grid(workgroups),
+    )
+    .params(&WindowAttentionParams {
+        h: h as u32,
+        w: w as u32,
+        hp: grid_.hp() as u32,
+        wp: grid_.wp() as u32,
+        c: c as u32,
+        heads: heads as u32,
+        shift: shift as u32,
+        total: total as u32,
+    })
+    .bind(slot::QKV, qkv)
+    .bind(slot::RPB, rpb)
+    .bind(slot::QKV_BIAS, qkv_bias)
+    .bind(slot::OUT, out);
     // QK^T and AV over every window position, as the MAC tables count them.
     let flops = 2 * 2 * grid_.windows() * heads * 49 * 49 * head_dim;
     g.push(label, vec![d], flops as u64);

@@ -2,7 +2,7 @@
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
-use crate::graph::{grid, groups, Dispatch, Graph, Layout, TensorId};
+use crate::graph::{grid, groups, DType, Dispatch, Graph, Layout, TensorId};
 use crate::shader::{Defines, KernelInterface, KernelKey, KernelVariant};
 use bytemuck::{Pod, Zeroable};
 
@@ -72,14 +72,23 @@ pub mod slot {
 }
 
 /// The kernel variant for rows of `c` channels; `affine` applies γ and β; `subgroups`: the
-/// device has subgroup operations (used by the GPU profile's reduction).
-pub fn kernel(profile: KernelProfile, c: usize, affine: bool, subgroups: bool) -> KernelKey {
+/// device has subgroup operations (used by the GPU profile's reduction); `f16`: the result is
+/// stored as f16 (the GPU profile's [f16 storage](Graph::set_f16_storage)).
+pub fn kernel(
+    profile: KernelProfile,
+    c: usize,
+    affine: bool,
+    subgroups: bool,
+    f16: bool,
+) -> KernelKey {
     let gpu = profile == KernelProfile::Gpu;
     let mut d = Defines::new();
     d.flag_if("VEC4", c.is_multiple_of(4))
         .flag_if("COOPERATIVE", gpu)
         .flag_if(KernelKey::SUBGROUP, gpu && subgroups)
-        .flag_if("NOAFFINE", !affine);
+        .flag_if("NOAFFINE", !affine)
+        .flag_if("Y_F16", f16)
+        .flag_if(KernelKey::F16, f16);
     KernelKey::new("layernorm", d)
 }
 
@@ -93,16 +102,19 @@ fn interface(affine: bool) -> KernelInterface {
 
 /// Every variant, for validation.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let subgroups: &[bool] = match profile {
+    let gpu_bits: &[bool] = match profile {
         KernelProfile::Cpu => &[false],
         KernelProfile::Gpu => &[false, true],
     };
     let mut v = Vec::new();
-    for &sub in subgroups {
+    for (&sub, &f16) in gpu_bits
+        .iter()
+        .flat_map(|s| gpu_bits.iter().map(move |f| (s, f)))
+    {
         for affine in [true, false] {
             for c in [4, 3] {
                 v.push(KernelVariant {
-                    key: kernel(profile, c, affine, sub),
+                    key: kernel(profile, c, affine, sub, f16),
                     interface: interface(affine),
                 });
             }
@@ -119,13 +131,26 @@ pub fn layer_norm(
     eps: f32,
     label: &str,
 ) -> Result<TensorId> {
-    norm(g, x, w.c, Some(w), eps, label)
+    norm(g, x, w.c, Some(w), eps, DType::F32, label)
 }
 
 /// LayerNorm without its affine part, `(x − mean) / sqrt(var + eps)`: for a LayerNorm whose γ and
 /// β are folded into the Linear that follows it (exact: `W·(γ⊙x̂ + β) + b = (W·diag γ)·x̂ + (W·β + b)`).
 pub fn normalize(g: &mut Graph, x: TensorId, c: usize, eps: f32, label: &str) -> Result<TensorId> {
-    norm(g, x, c, None, eps, label)
+    norm(g, x, c, None, eps, DType::F32, label)
+}
+
+/// [`normalize`] with its result stored as `dtype`: f16 (the GPU profile with
+/// [f16 storage](Graph::set_f16_storage)) for a result only GEMMs read ([`Graph::hidden_dtype`]).
+pub fn normalize_as(
+    g: &mut Graph,
+    x: TensorId,
+    c: usize,
+    eps: f32,
+    dtype: DType,
+    label: &str,
+) -> Result<TensorId> {
+    norm(g, x, c, None, eps, dtype, label)
 }
 
 fn norm(
@@ -134,6 +159,7 @@ fn norm(
     c_expected: usize,
     w: Option<&NormWeight>,
     eps: f32,
+    dtype: DType,
     label: &str,
 ) -> Result<TensorId> {
     let shape = g.shape(x).to_vec();
@@ -145,13 +171,15 @@ fn norm(
     }
     let rows = shape.iter().rev().skip(1).product::<usize>();
     let out = g.tensor(label, &shape, g.info(x).layout);
+    g.set_dtype(out, dtype)?;
     let profile = g.profile();
     let wg = match profile {
         KernelProfile::Cpu => grid(groups(rows, 64)),
         KernelProfile::Gpu => grid(rows as u32),
     };
     let subgroups = g.device_traits().subgroups;
-    let mut d = Dispatch::new(kernel(profile, c, w.is_some(), subgroups), wg)
+    let f16 = dtype == DType::F16;
+    let mut d = Dispatch::new(kernel(profile, c, w.is_some(), subgroups, f16), wg)
         .params(&LayerNormParams {
             rows: rows as u32,
             c: c as u32,
