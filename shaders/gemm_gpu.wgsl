@@ -38,13 +38,7 @@ const A_READS: u32 = BK * BM / A_LANES;
 const A_PER: u32 = (A_READS + 255u) / 256u;
 const B_PER: u32 = (B4 + 255u) / 256u;
 
-// C's element type.
-#ifdef C_F16
-alias CT = f16;
-#else
-alias CT = f32;
-#endif
-@group(0) @binding(5) var<storage, read_write> c: array<CT>;
+#import scalar_c
 
 var<workgroup> a_tile: array<vec4<f32>, 2u * A4>;
 var<workgroup> b_tile: array<vec4<f32>, 2u * B4>;

@@ -6,13 +6,7 @@
 #import epilogue
 
 @group(0) @binding(1) var<storage, read> partial: array<f32>;
-// C_F16: C stored as f16 (rounded after the epilogue).
-#ifdef C_F16
-alias CT = f16;
-#else
-alias CT = f32;
-#endif
-@group(0) @binding(5) var<storage, read_write> c: array<CT>;
+#import scalar_c
 
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
