@@ -9,16 +9,18 @@
 // invocation, from the tile's window rows (16 + 2·RM square, zero outside the image) staged once
 // in workgroup memory, so that each state is read from global memory once per step instead of
 // KW times; the arithmetic is the same, in the same order.
-// INIT: state = (d0, d0, d0, 0). MIX: the step also writes Σ_j β_j·D_j (M after T/2 steps, L
-// after T). Defines: R0, R1, R2, RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ; PX and
-// SEG = PX + 2·RM without WORKGROUP_ROWS.
+// INIT: state = (d0, d0, d0, 0). A step with `p.mix` set also writes Σ_j β_j·D_j (M after T/2
+// steps, L after T): a parameter, not a variant, so that one compiled step serves all T (lavapipe
+// compiles each step variant for about 13 s, notes/cold-start.md). Defines: R0, R1, R2,
+// RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ; PX and SEG = PX + 2·RM without WORKGROUP_ROWS.
 #import grid
 
 struct Params {
     h: u32,
     w: u32,
-    _a: u32,
-    _b: u32,
+    // Non-zero: the step writes the β mix too.
+    mix: u32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -29,8 +31,7 @@ struct Params {
 @group(0) @binding(2) var<storage, read> kern: array<vec4<f32>>;
 @group(0) @binding(3) var<storage, read> phi: array<f32>;
 @group(0) @binding(4) var<storage, read> raw: array<f32>;
-#endif
-#ifdef MIX
+// Read and written only when p.mix is set (a step without it binds other tensors here).
 @group(0) @binding(6) var<storage, read> beta: array<f32>;
 @group(0) @binding(7) var<storage, read_write> mixed: array<f32>;
 #endif
@@ -150,8 +151,8 @@ fn store(i: u32, acc: vec3<f32>) {
     let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
     let d = (1.0 - f) * acc + f * raw[i];
     next[i] = vec4<f32>(d, 0.0);
-#ifdef MIX
-    mixed[i] = beta[i * 3u] * d.x + beta[i * 3u + 1u] * d.y + beta[i * 3u + 2u] * d.z;
-#endif
+    if (p.mix != 0u) {
+        mixed[i] = beta[i * 3u] * d.x + beta[i * 3u + 1u] * d.y + beta[i * 3u + 2u] * d.z;
+    }
 }
 #endif

@@ -60,10 +60,10 @@ pub struct PropagateParams {
     pub h: u32,
     /// Columns.
     pub w: u32,
+    /// Non-zero: the step also writes the β mix ([`propagate_slot::MIXED`]).
+    pub mix: u32,
     /// Keeps the block a multiple of 16 bytes.
-    pub _a: u32,
-    /// Keeps the block a multiple of 16 bytes.
-    pub _b: u32,
+    pub _pad: u32,
 }
 
 /// The bindings of `shaders/propagate.wgsl`.
@@ -81,9 +81,10 @@ pub mod propagate_slot {
     pub const RAW: Slot = Slot::read(4);
     /// The states after the step (`INIT`: the first states).
     pub const NEXT: Slot = Slot::write(5);
-    /// `MIX`: the kernel-size weights β.
+    /// The kernel-size weights β (read when the step mixes).
     pub const BETA: Slot = Slot::read(6);
-    /// `MIX`: `Σ β_k D_k` after the step.
+    /// `Σ β_k D_k` after the step (written when the step mixes; a step that does not binds
+    /// another tensor it never writes).
     pub const MIXED: Slot = Slot::write(7);
 }
 
@@ -98,9 +99,10 @@ pub const PROPAGATE_PX: usize = 4;
 /// computes (`TILE` in `shaders/propagate.wgsl`).
 pub const PROPAGATE_TILE: usize = 16;
 
-/// The propagation kernel: `INIT`, a step, or a step with `MIX`; a step of the GPU profile
-/// stages its tile's window rows in workgroup memory (`WORKGROUP_ROWS`).
-fn propagate_key(profile: KernelProfile, ks: [usize; 3], flag: Option<&str>) -> KernelKey {
+/// The propagation kernel: `INIT`, or a step (whether it mixes is a parameter, so that one
+/// compiled step serves every step); a step of the GPU profile stages its tile's window rows in
+/// workgroup memory (`WORKGROUP_ROWS`).
+fn propagate_key(profile: KernelProfile, ks: [usize; 3], init: bool) -> KernelKey {
     let r = ks.map(|k| k / 2);
     let rm = *r.iter().max().expect("three kernels");
     let sq = ks.map(|k| k * k);
@@ -113,7 +115,9 @@ fn propagate_key(profile: KernelProfile, ks: [usize; 3], flag: Option<&str>) -> 
         .set("KOFF1", sq[0] as u32)
         .set("KOFF2", (sq[0] + sq[1]) as u32)
         .set("KQ", (sq.iter().sum::<usize>()).div_ceil(4) as u32);
-    if flag != Some("INIT") {
+    if init {
+        d.flag("INIT");
+    } else {
         match profile {
             KernelProfile::Cpu => {
                 d.set("PX", PROPAGATE_PX as u32)
@@ -124,18 +128,15 @@ fn propagate_key(profile: KernelProfile, ks: [usize; 3], flag: Option<&str>) -> 
             }
         }
     }
-    if let Some(f) = flag {
-        d.flag(f);
-    }
     KernelKey::new("propagate", d)
 }
 
-fn propagate_interface(flag: Option<&str>) -> KernelInterface {
+fn propagate_interface(init: bool) -> KernelInterface {
     use propagate_slot::*;
-    let slots: &[_] = match flag {
-        Some("INIT") => &[D0, NEXT],
-        Some("MIX") => &[STATE, KERN, PHI, RAW, NEXT, BETA, MIXED],
-        _ => &[STATE, KERN, PHI, RAW, NEXT],
+    let slots: &[_] = if init {
+        &[D0, NEXT]
+    } else {
+        &[STATE, KERN, PHI, RAW, NEXT, BETA, MIXED]
     };
     KernelInterface::new::<PropagateParams>(slots)
 }
@@ -148,16 +149,14 @@ pub fn variants() -> Vec<KernelVariant> {
     }];
     for ks in [[3, 5, 7], [3, 3, 5]] {
         v.push(KernelVariant {
-            key: propagate_key(KernelProfile::Cpu, ks, Some("INIT")),
-            interface: propagate_interface(Some("INIT")),
+            key: propagate_key(KernelProfile::Cpu, ks, true),
+            interface: propagate_interface(true),
         });
         for profile in KernelProfile::ALL {
-            for f in [None, Some("MIX")] {
-                v.push(KernelVariant {
-                    key: propagate_key(profile, ks, f),
-                    interface: propagate_interface(f),
-                });
-            }
+            v.push(KernelVariant {
+                key: propagate_key(profile, ks, false),
+                interface: propagate_interface(false),
+            });
         }
     }
     v
@@ -305,10 +304,10 @@ pub fn propagate(
     let params = PropagateParams {
         h: h as u32,
         w: w as u32,
-        _a: 0,
-        _b: 0,
+        mix: 0,
+        _pad: 0,
     };
-    let mut ds = vec![Dispatch::new(propagate_key(profile, ks, Some("INIT")), wg)
+    let mut ds = vec![Dispatch::new(propagate_key(profile, ks, true), wg)
         .params(&params)
         .bind(D0, inp.d0)
         .bind(NEXT, states[0])];
@@ -320,17 +319,22 @@ pub fn propagate(
         } else {
             None
         };
-        let mut d = Dispatch::new(propagate_key(profile, ks, out_mix.map(|_| "MIX")), step_wg)
-            .params(&params)
-            .bind(STATE, states[(t - 1) % 2])
-            .bind(KERN, inp.kernels.tensor)
-            .bind(PHI, inp.phi)
-            .bind(RAW, inp.raw)
-            .bind(NEXT, states[t % 2]);
-        if let Some(m) = out_mix {
-            d = d.bind(BETA, inp.beta).bind(MIXED, m);
-        }
-        ds.push(d);
+        let step = PropagateParams {
+            mix: out_mix.is_some() as u32,
+            ..params
+        };
+        // A step that does not mix binds L there, which the last step writes.
+        ds.push(
+            Dispatch::new(propagate_key(profile, ks, false), step_wg)
+                .params(&step)
+                .bind(STATE, states[(t - 1) % 2])
+                .bind(KERN, inp.kernels.tensor)
+                .bind(PHI, inp.phi)
+                .bind(RAW, inp.raw)
+                .bind(NEXT, states[t % 2])
+                .bind(BETA, inp.beta)
+                .bind(MIXED, out_mix.unwrap_or(last)),
+        );
     }
     g.push(label, ds, (steps * n * (2 * taps + 9)) as u64);
     Ok((mid, last))
