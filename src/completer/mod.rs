@@ -57,9 +57,9 @@ pub struct CompleterOptions {
     pub profile: Option<KernelProfile>,
     /// f16 storage (default off): the GEMM weights and the backbone's activations that only GEMMs
     /// and the attention read are stored as f16, halving their bytes; the residual stream, every
-    /// other tensor and every sum stay f32. Needs the GPU
-    /// profile and a device with `SHADER_F16`; its error against the reference is measured by
-    /// `cargo xtask gpu-check` (notes/gpu-kernels.md).
+    /// other tensor and every sum stay f32. Needs the GPU profile and a device with
+    /// `SHADER_F16`; its error against the reference is measured by `cargo xtask gpu-check`
+    /// (notes/gpu-kernels.md).
     pub f16_storage: bool,
 }
 

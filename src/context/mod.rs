@@ -230,7 +230,7 @@ impl GpuContext {
 
     /// Features that dcirnet uses when the adapter has them (timestamps for profiling; natively,
     /// subgroup operations for the GPU profile's reductions and f16 for its optional f16
-    /// weights).
+    /// storage).
     pub fn optional_features() -> wgpu::Features {
         let timestamps =
             wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;

@@ -35,6 +35,15 @@ impl KernelProfile {
     /// Both profiles, for tests and benchmarks.
     pub const ALL: [KernelProfile; 2] = [KernelProfile::Cpu, KernelProfile::Gpu];
 
+    /// The values a flag that only GPU-profile kernels have (subgroups, f16 storage) takes in
+    /// this profile's variant lists: off alone, or off and on.
+    pub fn gpu_flag_values(self) -> &'static [bool] {
+        match self {
+            KernelProfile::Cpu => &[false],
+            KernelProfile::Gpu => &[false, true],
+        }
+    }
+
     /// The short name used in settings and reports.
     pub fn name(self) -> &'static str {
         match self {

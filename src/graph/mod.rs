@@ -115,8 +115,8 @@ impl Graph {
     /// f16 storage, for the ops added from now on: the weights of the GEMM kernels (Linear
     /// layers and convolutions) and the activations that only GEMMs and the window attention
     /// read ([`Graph::hidden_dtype`]) are stored as f16, halving their bytes; every other
-    /// tensor, and every sum, stays f32. Only the GPU profile has such kernels, and they need a device
-    /// with [`DeviceTraits::shader_f16`]: an error names what is missing.
+    /// tensor, and every sum, stays f32. Only the GPU profile has such kernels, and they need a
+    /// device with [`DeviceTraits::shader_f16`]: an error names what is missing.
     pub fn set_f16_storage(&mut self, on: bool) -> Result<()> {
         if on && self.profile != KernelProfile::Gpu {
             return Err(Error::Argument {

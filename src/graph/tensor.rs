@@ -14,13 +14,15 @@ impl TensorId {
 }
 
 /// Element type in device memory. The engine computes in f32 throughout, as the CSPN++
-/// refinement must (docs/design.md#numerical-conventions); GEMM weights may be stored as f16
-/// ([`Graph::set_f16_storage`](super::Graph::set_f16_storage)) and are widened as they are read.
+/// refinement must (docs/design.md#numerical-conventions); with
+/// [f16 storage](super::Graph::set_f16_storage) GEMM weights and some activations are stored as
+/// f16 and widened as they are read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DType {
     /// 32-bit float.
     F32,
-    /// 16-bit float (IEEE binary16), weights only: uploaded rounded to nearest even.
+    /// 16-bit float (IEEE binary16): weights are uploaded rounded to nearest even, kernels round
+    /// what they store.
     F16,
 }
 

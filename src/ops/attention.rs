@@ -94,11 +94,9 @@ pub fn variants() -> Vec<KernelVariant> {
     KernelProfile::ALL
         .into_iter()
         .flat_map(|profile| {
-            let f16: &[bool] = match profile {
-                KernelProfile::Cpu => &[false],
-                KernelProfile::Gpu => &[false, true],
-            };
-            f16.iter()
+            profile
+                .gpu_flag_values()
+                .iter()
                 .flat_map(move |&f| [kernel(32, profile, f), kernel(16, profile, f)])
         })
         .map(|key| KernelVariant {

@@ -17,7 +17,7 @@
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
 use super::resize;
 use crate::error::{Error, Result};
-use crate::graph::{DType, Graph, Layout, TensorId};
+use crate::graph::{Graph, Layout, TensorId};
 use std::sync::Arc;
 
 /// PyTorch's BatchNorm2d epsilon.
@@ -489,20 +489,13 @@ pub fn conv2d_cat(
         }
         let last = pos + 1 == order.len();
         let resample = (h, wd) != (gh, gw);
-        let variant = Variant {
-            a: if resample {
-                AMode::Resample
-            } else {
-                AMode::Im2col
-            },
-            avec4: count % 4 == 0 && c % 4 == 0 && off % 4 == 0,
-            cvec4: n % 4 == 0,
-            tile: gemm::GpuTile::for_problem(m, n),
-            b_f16: g.info(w.w).dtype == DType::F16,
-            // Conv maps stay f32.
-            a_f16: false,
-            c_f16: false,
+        let a = if resample {
+            AMode::Resample
+        } else {
+            AMode::Im2col
         };
+        let avec4 = count % 4 == 0 && c % 4 == 0 && off % 4 == 0;
+        let variant = Variant::reading(a, avec4, n % 4 == 0);
         let (bias, residual) = if last {
             (w.bias, spec.residual)
         } else {

@@ -287,6 +287,21 @@ pub struct Variant {
 }
 
 impl Variant {
+    /// A variant reading A as `a`, vec4 where `avec4` and `cvec4` say, with the smallest tile and
+    /// f32 operands: [`dispatches`] sets the tile and the element types from C's shape and the
+    /// tensors it binds.
+    pub fn reading(a: AMode, avec4: bool, cvec4: bool) -> Variant {
+        Variant {
+            a,
+            avec4,
+            cvec4,
+            tile: GpuTile::SMALLEST,
+            b_f16: false,
+            a_f16: false,
+            c_f16: false,
+        }
+    }
+
     /// The kernel key of this variant in `profile` (`cvec4` is ignored by the GPU profile; the
     /// A mode and the tile by the CPU profile, whose one body reads every A as a conv).
     ///
@@ -486,9 +501,11 @@ pub struct Operands {
     pub c: TensorId,
 }
 
-/// The dispatches of one GEMM of `variant` with `params` (whose `k`, `ntaps` and geometry give
-/// its depth): the GEMM alone, or where [`SplitK::for_problem`] splits it, the GEMM into a
-/// partial tensor (named after `label`) and the sum that applies the epilogue.
+/// The dispatches of one GEMM reading A as `variant` says, with `params` (whose `k`, `ntaps`
+/// and geometry give its depth): the GEMM alone, or where [`SplitK::for_problem`] splits it, the
+/// GEMM into a partial tensor (named after `label`) and the sum that applies the epilogue. The
+/// tile ([`GpuTile::for_problem`]) and the operands' element types come from C's shape and the
+/// tensors in `ops`, not from `variant`.
 pub fn dispatches(
     g: &mut Graph,
     variant: Variant,
@@ -498,6 +515,14 @@ pub fn dispatches(
 ) -> Vec<Dispatch> {
     let profile = g.profile();
     let (m, n) = (params.m as usize, params.n as usize);
+    let f16 = |t: TensorId| g.info(t).dtype == DType::F16;
+    let variant = Variant {
+        tile: GpuTile::for_problem(m, n),
+        a_f16: f16(ops.a),
+        b_f16: f16(ops.b),
+        c_f16: f16(ops.c),
+        ..variant
+    };
     let depth = match variant.a {
         AMode::Matrix => params.k as usize,
         AMode::Im2col | AMode::Resample => (params.ntaps * params.k) as usize,
@@ -563,15 +588,7 @@ fn split_k_sum_interface() -> KernelInterface {
 /// weight types (f16 in the GPU profile only).
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
     let mut list = Vec::new();
-    let plain = Variant {
-        a: AMode::Im2col,
-        avec4: false,
-        cvec4: false,
-        tile: GpuTile::SMALLEST,
-        b_f16: false,
-        a_f16: false,
-        c_f16: false,
-    };
+    let plain = Variant::reading(AMode::Im2col, false, false);
     match profile {
         KernelProfile::Cpu => {
             // The tile is the GPU kernel's, ignored by the CPU key.
@@ -584,14 +601,14 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             }
         }
         KernelProfile::Gpu => {
-            let bits = [false, true];
+            let bits = profile.gpu_flag_values();
             for a in [AMode::Matrix, AMode::Im2col, AMode::Resample] {
                 // f16 activations are read and written by plain matrix GEMMs only.
-                let f16_activations: &[bool] = if a == AMode::Matrix { &bits } else { &[false] };
-                for (avec4, tile, b_f16) in bits.into_iter().flat_map(|v| {
+                let f16_activations: &[bool] = if a == AMode::Matrix { bits } else { &[false] };
+                for (avec4, tile, b_f16) in [false, true].into_iter().flat_map(|v| {
                     GpuTile::ALL
                         .into_iter()
-                        .flat_map(move |t| bits.map(|f| (v, t, f)))
+                        .flat_map(move |t| bits.iter().map(move |&f| (v, t, f)))
                 }) {
                     for &a_f16 in f16_activations {
                         for &c_f16 in f16_activations {
@@ -681,15 +698,7 @@ pub fn linear_as(
     let out = g.tensor(label, &out_shape, layout);
     g.set_dtype(out, dtype)?;
     let ldb = g.shape(w.w)[1];
-    let variant = Variant {
-        a: AMode::Matrix,
-        avec4: k.is_multiple_of(4),
-        cvec4: w.n.is_multiple_of(4),
-        tile: GpuTile::for_problem(m, w.n),
-        b_f16: g.info(w.w).dtype == DType::F16,
-        a_f16: g.info(a).dtype == DType::F16,
-        c_f16: dtype == DType::F16,
-    };
+    let variant = Variant::reading(AMode::Matrix, k.is_multiple_of(4), w.n.is_multiple_of(4));
     let params =
         GemmParams::new(m, w.n, k, ldb).with_epilogue(w.bias.is_some(), act, residual.is_some());
     let ops = Operands {

@@ -102,10 +102,7 @@ fn interface(affine: bool) -> KernelInterface {
 
 /// Every variant, for validation.
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
-    let gpu_bits: &[bool] = match profile {
-        KernelProfile::Cpu => &[false],
-        KernelProfile::Gpu => &[false, true],
-    };
+    let gpu_bits = profile.gpu_flag_values();
     let mut v = Vec::new();
     for (&sub, &f16) in gpu_bits
         .iter()

@@ -1,8 +1,8 @@
 //! `bench model`: the whole DCIRNet end to end (frame in, completed depth read back) for the
 //! paper and tiny configurations, next to the PyTorch reference on the CPU with the same weights
 //! in the same run, with GFLOP/s against the GEMM ceiling of the same run, per-stage GPU times,
-//! the number of pipelines, the static memory plan, and the cold start (at every size) of a new process with an
-//! empty and a populated Mesa shader cache.
+//! the number of pipelines, the static memory plan, and the cold start (at every size) of a new
+//! process with an empty and a populated Mesa shader cache.
 
 use dcirnet::graph::timing;
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};

@@ -148,10 +148,9 @@ fn weights_of(config: &str, o: &Options) -> PathBuf {
     }
 }
 
-/// Golden checks of one configuration; returns (case, worst error, passed) rows.
-/// The GPU profile against the goldens in `files`: (case, worst error, within the tolerance).
-/// With `f16_storage` the errors are measured, not held to the tolerance (f16 rounding of the
-/// weights alone is up to 2^-11, about 4.9e-4, of each weight), and the case names say so.
+/// The GPU profile against the goldens in `files`: (case, worst error, within the tolerance)
+/// rows. With `f16_storage` the errors are measured, not held to the tolerance (rounding one
+/// value to f16 alone errs by up to 2^-11, about 4.9e-4), and the case names say so.
 fn goldens(
     ctx: &GpuContext,
     net: &DcirNet,
