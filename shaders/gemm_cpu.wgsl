@@ -15,12 +15,7 @@
 #import epilogue
 #import operands
 #import im2col
-
-#ifdef CVEC4
-@group(0) @binding(5) var<storage, read_write> c: array<vec4<f32>>;
-#else
-@group(0) @binding(5) var<storage, read_write> c: array<f32>;
-#endif
+#import cpu_c
 
 fn a_load(s: ASrc, kk: u32) -> AV {
     return select(AV(0.0), a[s.base + kk], s.on);
@@ -101,48 +96,4 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
             }
         }
     }
-}
-
-// C[row, col..col + 4] = v (+ C's value when accumulating), for the columns inside C.
-fn store4(row: u32, col: u32, v: vec4<f32>) {
-    if (col >= p.n) {
-        return;
-    }
-#ifdef CVEC4
-    let i = (row * p.n + col) / 4u;
-    var x = v;
-    if (p.accum != 0u) {
-        x += c[i];
-    }
-    c[i] = x;
-#else
-    let base = row * p.n + col;
-    for (var j = 0u; j < 4u; j++) {
-        if (col + j < p.n) {
-            var x = v[j];
-            if (p.accum != 0u) {
-                x += c[base + j];
-            }
-            c[base + j] = x;
-        }
-    }
-#endif
-}
-
-// Applies the epilogue to C[row, col..col + 4] in place, for the columns inside C.
-fn finish4(row: u32, col: u32) {
-    if (col >= p.n) {
-        return;
-    }
-#ifdef CVEC4
-    let i = (row * p.n + col) / 4u;
-    c[i] = epilogue4(c[i], row, col);
-#else
-    let base = row * p.n + col;
-    for (var j = 0u; j < 4u; j++) {
-        if (col + j < p.n) {
-            c[base + j] = epilogue(c[base + j], row, col + j);
-        }
-    }
-#endif
 }

@@ -38,13 +38,15 @@ struct ConvCase {
     cout: usize,
     k: usize,
     stride: usize,
+    pad: usize,
     bias: bool,
     bn: bool,
     act: Act,
     residual: bool,
 }
 
-fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) {
+/// Checks one conv against the CPU oracle; returns the shaders its dispatches ran.
+fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<&'static str> {
     let mut r = rng(salt);
     let ConvCase {
         h,
@@ -53,9 +55,9 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) {
         cout,
         k,
         stride,
+        pad,
         ..
     } = *case;
-    let pad = k / 2;
     let x = random_map(&mut r, h, w, cin);
     let scale = 1.0 / ((cin * k * k) as f32).sqrt();
     let weight = values(&mut r, cout * cin * k * k, scale);
@@ -85,6 +87,11 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) {
     };
     let out = conv::conv2d(&mut g, tx, &cw, spec, "conv").unwrap();
     assert_eq!(g.shape(out), [oh, ow, cout]);
+    let shaders = g
+        .nodes()
+        .iter()
+        .flat_map(|n| n.dispatches.iter().map(|d| d.kernel.shader))
+        .collect();
     g.mark_output(out);
     let mut inputs: Vec<(TensorId, &[f32])> = vec![(tx, &x.data)];
     if case.residual {
@@ -109,10 +116,12 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) {
         &want.data,
         TOL,
         &format!(
-            "{profile} conv {h}x{w} {cin}->{cout} k={k} s={stride} bias={} bn={} act={:?} res={}",
+            "{profile} conv {h}x{w} {cin}->{cout} k={k} s={stride} pad={pad} bias={} bn={} act={:?} \
+             res={}",
             case.bias, case.bn, case.act, case.residual
         ),
     );
+    shaders
 }
 
 fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
@@ -125,6 +134,7 @@ fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
             cout: 4 * size(r, 2, 20),
             k: 3,
             stride: 1,
+            pad: 1,
             bias: false,
             bn: true,
             act: Act::Relu,
@@ -138,6 +148,7 @@ fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
             cout: 2 * size(r, 1, 20) + 1,
             k: 5,
             stride: 1,
+            pad: 2,
             bias: true,
             bn: false,
             act: Act::Silu,
@@ -151,6 +162,7 @@ fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
             cout: 4 * size(r, 1, 12),
             k: 3,
             stride: 2,
+            pad: 1,
             bias: true,
             bn: true,
             act: Act::None,
@@ -164,6 +176,7 @@ fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
             cout: 1,
             k: 7,
             stride: 1,
+            pad: 3,
             bias: false,
             bn: true,
             act: Act::Silu,
@@ -178,6 +191,48 @@ fn conv2d_matches_reference_in_both_profiles() {
         let mut r = rng(1000 + profile as u64);
         for (i, case) in conv_cases(&mut r).iter().enumerate() {
             check_conv(profile, case, 1100 + i as u64);
+        }
+    }
+}
+
+/// Narrow stride-1 3×3 convs, which the CPU profile runs as strip convs
+/// (`gemm::StripConv`): the refinement's N = 3, 8 and 24 and an N that is no multiple of 4,
+/// vec4 and scalar channels, pad 1 and 0, maps whose width and height leave the last strip and
+/// the last group of 16 rows partly outside the image, every epilogue.
+#[test]
+fn narrow_conv3x3_matches_reference_in_both_profiles() {
+    for profile in KernelProfile::ALL {
+        let mut r = rng(1400 + profile as u64);
+        let mut case = |cin: usize, cout: usize, pad: usize, act: Act, residual: bool| ConvCase {
+            h: size(&mut r, 17, 40),
+            w: size(&mut r, 17, 53),
+            cin,
+            cout,
+            k: 3,
+            stride: 1,
+            pad,
+            bias: true,
+            bn: !residual,
+            act,
+            residual,
+        };
+        let cases = [
+            case(16, 3, 1, Act::Relu, true),
+            case(4 * 2 + 3, 8, 1, Act::Silu, false),
+            case(20, 24, 0, Act::Gelu, false),
+            case(7, 5, 1, Act::None, true),
+            case(64, 1, 1, Act::Relu, false),
+        ];
+        for (i, case) in cases.iter().enumerate() {
+            let shaders = check_conv(profile, case, 1500 + i as u64);
+            let strip = profile == KernelProfile::Cpu;
+            assert_eq!(
+                shaders.contains(&"conv_strip_cpu"),
+                strip,
+                "{profile} {}->{}: {shaders:?}",
+                case.cin,
+                case.cout
+            );
         }
     }
 }
@@ -204,96 +259,99 @@ fn same_conv3x3(
 }
 
 /// A conv over [x0, resize(x1), resize(x2 channels 4..8), resize(x3)] read through the
-/// multi-input A-read, against resize + concat + conv on the CPU.
+/// multi-input A-read, against resize + concat + conv on the CPU; with a random N and N = 3.
 #[test]
 fn conv2d_over_resized_inputs_matches_reference_in_both_profiles() {
     for profile in KernelProfile::ALL {
         let mut r = rng(1200 + profile as u64);
-        let (gh, gw) = (size(&mut r, 6, 17), size(&mut r, 6, 19));
-        let x0 = random_map(&mut r, gh, gw, 8);
-        // Upsampled by about 2, at a ratio that is not an integer.
-        let x1 = random_map(&mut r, gh.div_ceil(2), gw / 2 + 1, 12);
-        // Downsampled; only channels 4..8 of 12 are read.
-        let x2 = random_map(&mut r, 2 * gh + 1, gw + 3, 12);
-        // Three channels: the scalar A-read.
-        let (h3, w3) = (size(&mut r, 1, 5), size(&mut r, 1, 5));
-        let x3 = random_map(&mut r, h3, w3, 3);
-        let cin = 8 + 12 + 4 + 3;
-        let cout = 4 * size(&mut r, 2, 10);
-        let weight = values(&mut r, cout * cin * 9, 1.0 / (cin as f32 * 9.0).sqrt());
-        let bias = values(&mut r, cout, 0.5);
-        let bn = random_bn(&mut r, cout);
+        for narrow in [false, true] {
+            let (gh, gw) = (size(&mut r, 6, 17), size(&mut r, 6, 19));
+            let x0 = random_map(&mut r, gh, gw, 8);
+            // Upsampled by about 2, at a ratio that is not an integer.
+            let x1 = random_map(&mut r, gh.div_ceil(2), gw / 2 + 1, 12);
+            // Downsampled; only channels 4..8 of 12 are read.
+            let x2 = random_map(&mut r, 2 * gh + 1, gw + 3, 12);
+            // Three channels: the scalar A-read.
+            let (h3, w3) = (size(&mut r, 1, 5), size(&mut r, 1, 5));
+            let x3 = random_map(&mut r, h3, w3, 3);
+            let cin = 8 + 12 + 4 + 3;
+            // N = 3: the CPU profile's strip conv, accumulating over the inputs.
+            let cout = if narrow { 3 } else { 4 * size(&mut r, 2, 10) };
+            let weight = values(&mut r, cout * cin * 9, 1.0 / (cin as f32 * 9.0).sqrt());
+            let bias = values(&mut r, cout, 0.5);
+            let bn = random_bn(&mut r, cout);
 
-        let mut g = Graph::new(profile);
-        let t: Vec<TensorId> = [&x0, &x1, &x2, &x3]
-            .iter()
-            .enumerate()
-            .map(|(i, m)| g.input(&format!("x{i}"), &[m.h, m.w, m.c]))
-            .collect();
-        let p = ConvParams::new(
-            "cat",
-            &[cout, cin, 3, 3],
-            weight.clone(),
-            Some(bias.clone()),
-        )
-        .unwrap()
-        .fold_bn("cat", &bn)
-        .unwrap();
-        let segs: Vec<Segment> = [8, 12, 4, 3]
-            .iter()
-            .map(|&c| Segment { cin: c, padded: c })
-            .collect();
-        let cw = conv::conv_weight_from(&mut g, "cat", &p, &segs, 1).unwrap();
-        let ins = [
-            ConvInput::from(t[0]),
-            t[1].into(),
-            ConvInput {
-                tensor: t[2],
-                channels: Some((4, 4)),
-            },
-            t[3].into(),
-        ];
-        let out = conv::conv2d_cat(
-            &mut g,
-            &ins,
-            Some((gh, gw)),
-            &cw,
-            ConvSpec::same(3, Act::Relu),
-            "cat",
-        )
-        .unwrap();
-        g.mark_output(out);
-        let got = run_poisoned(
-            profile,
-            &g,
-            &[
-                (t[0], &x0.data),
-                (t[1], &x1.data),
-                (t[2], &x2.data),
-                (t[3], &x3.data),
-            ],
-            &[out],
-        )
-        .remove(0);
+            let mut g = Graph::new(profile);
+            let t: Vec<TensorId> = [&x0, &x1, &x2, &x3]
+                .iter()
+                .enumerate()
+                .map(|(i, m)| g.input(&format!("x{i}"), &[m.h, m.w, m.c]))
+                .collect();
+            let p = ConvParams::new(
+                "cat",
+                &[cout, cin, 3, 3],
+                weight.clone(),
+                Some(bias.clone()),
+            )
+            .unwrap()
+            .fold_bn("cat", &bn)
+            .unwrap();
+            let segs: Vec<Segment> = [8, 12, 4, 3]
+                .iter()
+                .map(|&c| Segment { cin: c, padded: c })
+                .collect();
+            let cw = conv::conv_weight_from(&mut g, "cat", &p, &segs, 1).unwrap();
+            let ins = [
+                ConvInput::from(t[0]),
+                t[1].into(),
+                ConvInput {
+                    tensor: t[2],
+                    channels: Some((4, 4)),
+                },
+                t[3].into(),
+            ];
+            let out = conv::conv2d_cat(
+                &mut g,
+                &ins,
+                Some((gh, gw)),
+                &cw,
+                ConvSpec::same(3, Act::Relu),
+                "cat",
+            )
+            .unwrap();
+            g.mark_output(out);
+            let got = run_poisoned(
+                profile,
+                &g,
+                &[
+                    (t[0], &x0.data),
+                    (t[1], &x1.data),
+                    (t[2], &x2.data),
+                    (t[3], &x3.data),
+                ],
+                &[out],
+            )
+            .remove(0);
 
-        let x2s = Map::new(
-            x2.h,
-            x2.w,
-            4,
-            x2.data
-                .chunks(12)
-                .flat_map(|px| px[4..8].to_vec())
-                .collect(),
-        );
-        let up = |m: &Map| cpu::resize::bilinear(m, gh, gw);
-        let cat = cpu::conv::concat(&[&x0, &up(&x1), &up(&x2s), &up(&x3)]);
-        let want = same_conv3x3(&cat, &weight, cout, &bias, Some(&bn), Act::Relu);
-        assert_close(
-            &got,
-            &want.data,
-            TOL,
-            &format!("{profile} conv over resized inputs grid {gh}x{gw} cout={cout}"),
-        );
+            let x2s = Map::new(
+                x2.h,
+                x2.w,
+                4,
+                x2.data
+                    .chunks(12)
+                    .flat_map(|px| px[4..8].to_vec())
+                    .collect(),
+            );
+            let up = |m: &Map| cpu::resize::bilinear(m, gh, gw);
+            let cat = cpu::conv::concat(&[&x0, &up(&x1), &up(&x2s), &up(&x3)]);
+            let want = same_conv3x3(&cat, &weight, cout, &bias, Some(&bn), Act::Relu);
+            assert_close(
+                &got,
+                &want.data,
+                TOL,
+                &format!("{profile} conv over resized inputs grid {gh}x{gw} cout={cout}"),
+            );
+        }
     }
 }
 

@@ -6,7 +6,8 @@
 //!   A and B directly as vec4 (`shaders/gemm_cpu.wgsl`). It reads every A as an implicit-GEMM
 //!   conv, a matrix being a 1×1 conv over an `M × 1` grid ([`GemmParams::new`]), so Linear
 //!   layers and convs share one compiled body, and it has no resampling A-read
-//!   ([`fuses_resample`]): lavapipe compiles each body for tens of seconds (notes/cold-start.md);
+//!   ([`fuses_resample`]): lavapipe compiles each body for tens of seconds (notes/cold-start.md).
+//!   Narrow stride-1 3×3 convs run as a [`StripConv`] instead (`shaders/conv_strip_cpu.wgsl`);
 //! - [`KernelProfile::Gpu`]: 128×128, 128×64 or 64×64 workgroup tiles ([`GpuTile::for_problem`]),
 //!   each invocation an 8×8, 8×4 or 4×4 block of C in registers, K in double-buffered slices of
 //!   workgroup memory read as vec4 (`shaders/gemm_gpu.wgsl`, `notes/gpu-kernels.md`).
@@ -22,6 +23,60 @@ use bytemuck::{Pod, Zeroable};
 pub const CPU_TM: usize = 24;
 /// Padding of B's row stride, so the CPU kernel's 16-wide column blocks stay in a row.
 pub const B_ALIGN: usize = 16;
+
+/// The CPU profile's direct convolution for narrow C (`shaders/conv_strip_cpu.wgsl`): each
+/// invocation owns a strip of [`StripConv::TM`] adjacent output pixels of one image row × 4
+/// channels, so that the three taps of a kernel row share the loads of one input window and B is
+/// read at the same address by the whole workgroup. It serves the stride-1 3×3 convs that the
+/// GEMM's 16-column blocks would pad most (the refinement's N = 3, 8 and 24): 1.1× to 3.3×
+/// faster than `gemm_cpu` there on lavapipe, no faster at N a multiple of 16
+/// (notes/thin-layers.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StripConv;
+
+impl StripConv {
+    /// Output pixels per invocation.
+    pub const TM: usize = 16;
+    /// Taps per kernel row.
+    pub const KW: usize = 3;
+    /// Columns of C per invocation.
+    pub const TN: usize = 4;
+
+    /// Whether `profile` runs a GEMM reading A as `a` with `params` (C `params.m × params.n`)
+    /// as a strip conv: CPU profile, a conv read directly, stride 1, [`Self::KW`] taps wide,
+    /// and fewer columns to compute in 4-column blocks than in the GEMM's 16-column ones.
+    pub fn applies(profile: KernelProfile, a: AMode, params: &GemmParams) -> bool {
+        let n = params.n as usize;
+        profile == KernelProfile::Cpu
+            && a == AMode::Im2col
+            && params.stride == 1
+            && params.kw as usize == Self::KW
+            && n.next_multiple_of(Self::TN) < n.next_multiple_of(16)
+    }
+
+    /// The kernel: A read as vec4 along the channels where `avec4`, C written as vec4 where
+    /// `cvec4`.
+    pub fn key(avec4: bool, cvec4: bool) -> KernelKey {
+        let mut d = Defines::new();
+        d.set("TM", Self::TM as u32)
+            .set("TN4", (Self::TN / 4) as u32)
+            .set("KW", Self::KW as u32)
+            .set("WIN", (Self::TM + Self::KW - 1) as u32)
+            .flag_if("AVEC4", avec4)
+            .flag_if("CVEC4", cvec4);
+        KernelKey::new("conv_strip_cpu", d)
+    }
+
+    /// Workgroups: strips of a row × groups of 16 rows × blocks of [`Self::TN`] columns.
+    pub fn workgroups(params: &GemmParams) -> [u32; 3] {
+        let rows = params.m / params.out_w;
+        [
+            params.out_w.div_ceil(Self::TM as u32),
+            rows.div_ceil(16),
+            params.n.div_ceil(Self::TN as u32),
+        ]
+    }
+}
 
 /// A Linear layer's weights, re-laid out for the GEMM kernels.
 #[derive(Clone, Copy, Debug)]
@@ -536,10 +591,15 @@ pub fn dispatches(
     };
     let gemm = |variant: Variant, params: &GemmParams, c: TensorId, splits: u32| {
         let [x, y, _] = workgroups(profile, m, n);
-        let d = Dispatch::new(variant.key(profile), [x, y, splits])
-            .params(params)
-            .bind(slot::A, ops.a)
-            .bind(slot::B, ops.b);
+        let d = if StripConv::applies(profile, variant.a, params) {
+            Dispatch::new(
+                StripConv::key(variant.avec4, variant.cvec4),
+                StripConv::workgroups(params),
+            )
+        } else {
+            Dispatch::new(variant.key(profile), [x, y, splits])
+        };
+        let d = d.params(params).bind(slot::A, ops.a).bind(slot::B, ops.b);
         epilogue(d, ops.b).bind(slot::C, c)
     };
     let Some(split) = SplitK::for_problem(profile, m, n, depth) else {
@@ -588,6 +648,7 @@ fn split_k_sum_interface() -> KernelInterface {
 /// weight types (f16 in the GPU profile only).
 pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
     let mut list = Vec::new();
+    let mut strips = Vec::new();
     let plain = Variant::reading(AMode::Im2col, false, false);
     match profile {
         KernelProfile::Cpu => {
@@ -599,6 +660,9 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
                     ..plain
                 });
             }
+            strips = [(false, false), (false, true), (true, false), (true, true)]
+                .map(|(avec4, cvec4)| StripConv::key(avec4, cvec4))
+                .to_vec();
         }
         KernelProfile::Gpu => {
             let bits = profile.gpu_flag_values();
@@ -641,6 +705,10 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             interface: interface.clone(),
         })
         .collect();
+    v.extend(strips.into_iter().map(|key| KernelVariant {
+        key,
+        interface: interface.clone(),
+    }));
     if profile == KernelProfile::Gpu {
         for c_f16 in [false, true] {
             v.push(KernelVariant {

@@ -6,7 +6,8 @@
 //! - `#for I in A..B` … `#endfor` repeats the lines between, with `${I}` replaced by each value;
 //!   `A` and `B` are integers or valued defines; loops nest.
 //!
-//! Anywhere in a line, `${NAME}` is replaced by the value of a valued define or loop variable.
+//! Anywhere in a line, `${NAME}` is replaced by the value of a valued define or loop variable,
+//! and `${A+B}` by the sum of such values or integers (a sliding window's `${I+X}`).
 //! Unrolling by the preprocessor keeps register-blocked kernels in registers: the software
 //! rasterisers we target do not reliably unroll loops over accumulator arrays.
 
@@ -94,9 +95,15 @@ fn substitute(line: &str, values: &HashMap<String, i64>) -> Result<String, Strin
             .find('}')
             .ok_or_else(|| format!("unclosed '${{' in: {line}"))?;
         let name = &after[..end];
-        let v = values
-            .get(name)
-            .ok_or_else(|| format!("'${{{name}}}' names no define or loop variable"))?;
+        let mut v = 0i64;
+        for term in name.split('+') {
+            v += term.trim().parse::<i64>().or_else(|_| {
+                values
+                    .get(term.trim())
+                    .copied()
+                    .ok_or_else(|| format!("'${{{name}}}' names no define or loop variable"))
+            })?;
+        }
         out.push_str(&v.to_string());
         rest = &after[end + 1..];
     }
@@ -191,6 +198,12 @@ mod tests {
         let src = "#import s\n#import s\n#ifdef A\na\n#else\nnot_a\n#endif\n#ifndef A\nx\n#endif\n#for I in 0..N\nv${I} = ${N};\n#endfor";
         let out = preprocess(src, &no_snippets, &d).unwrap();
         assert_eq!(out, "fn shared() {}\na\nv0 = 3;\nv1 = 3;\nv2 = 3;\n");
+        let sums = preprocess(
+            "#for I in 0..2\nw${I+N} w${I + 1}\n#endfor",
+            &no_snippets,
+            &d,
+        );
+        assert_eq!(sums.unwrap(), "w3 w1\nw4 w2\n");
     }
 
     #[test]
@@ -202,6 +215,9 @@ mod tests {
         assert!(preprocess("${Q}", &no_snippets, &d)
             .unwrap_err()
             .contains("Q"));
+        assert!(preprocess("${1+Q}", &no_snippets, &d)
+            .unwrap_err()
+            .contains("1+Q"));
         assert!(preprocess("#endif", &no_snippets, &d).is_err());
     }
 }

@@ -3,7 +3,9 @@
 //! Cases: the UPerNet 3×3 convs of the paper configuration at 224×224 (fpn_convs 512→512 and
 //! fpn_bottleneck 2048→512 at 56×56, the latter both as a conv over a materialised concatenation
 //! and with the four levels read and resized inside the A-read), the same for the tiny
-//! configuration, the full-resolution refinement convs, and plain GEMMs of the same M×K×N.
+//! configuration, the full-resolution refinement convs (the narrow ones run as strip convs in
+//! the CPU profile), the fusion gates' 7×7 single convs, and plain GEMMs of the same M×K×N.
+//! `--only A,B` keeps the cases whose name contains one of the strings.
 
 use dcirnet::graph::{Graph, PreparedGraph, TensorId};
 use dcirnet::model::decoder::CatMode;
@@ -220,10 +222,53 @@ fn cases(quick: bool) -> Vec<Case> {
             k: 3,
         },
         Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 3,
+            k: 3,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 8,
+            k: 3,
+        },
+        Case::Conv {
             h: 56,
             w: 56,
             cin: 32,
             cout: 3,
+            k: 7,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 16,
+            cout: 24,
+            k: 3,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 64,
+            cout: 3,
+            k: 3,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 64,
+            cout: 24,
+            k: 3,
+        },
+        // The fusion gates' single convs (tiny, stage 0 at 240x320).
+        Case::Conv {
+            h: 60,
+            w: 80,
+            cin: 64,
+            cout: 6,
             k: 7,
         },
         Case::Gemm {
@@ -313,6 +358,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .map_err(|_| "bad --min-seconds")?,
     );
     let quick = args.iter().any(|a| a == "--quick");
+    let only = crate::flag(args, "--only").unwrap_or("");
     let base = GpuContext::new().map_err(|e| e.to_string())?;
     println!("adapter: {}", base.adapter_summary());
     println!(
@@ -321,7 +367,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
     );
     for &profile in &profiles {
         let ctx = base.with_profile(profile);
-        for case in cases(quick) {
+        for case in cases(quick)
+            .into_iter()
+            .filter(|c| only.split(',').any(|o| c.name().contains(o)))
+        {
             let (per, first, flop) = time_case(&ctx, &case, min)?;
             println!(
                 "{:>8} {:>40} {:>9.3} {:>10.2} {:>10.2} {:>12.2}",

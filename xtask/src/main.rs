@@ -4,7 +4,7 @@
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
 //! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
 //!   branch against the GEMM ceiling of the same run.
-//! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick]`: implicit-GEMM conv
+//! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick] [--only A,B]`: implicit-GEMM conv
 //!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
 //! - `bench heads [--config paper|tiny] [--size HxW] [--cat auto|fused|materialise]`: per-node
 //!   time of the fusion modules, the decoder and the refinement on random weights.

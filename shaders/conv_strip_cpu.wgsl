@@ -1,0 +1,94 @@
+// A stride-1 convolution C = epilogue(conv(A, B)) for CPU adapters (lavapipe) whose invocation
+// owns a strip of TM adjacent output pixels of one image row × 4·TN4 output channels. The KW
+// taps of a kernel row read overlapping windows of the input row, so each input pixel of the
+// strip's TM + KW − 1 wide window is loaded once per kernel row and feeds KW taps, where the
+// implicit GEMM (gemm_cpu) loads it once per tap. The 16 invocations of a workgroup own the same
+// columns of 16 consecutive image rows, so B's addresses are the same in every invocation:
+// lavapipe then loads each B value once and broadcasts it, where an address that differs between
+// invocations costs a guarded load per invocation (notes/thin-layers.md).
+// Geometry and the epilogue are those of gemm_cpu (`GemmParams`: kw = KW, stride 1, the grid
+// `in_h × in_w`, `m / out_w` output rows). Grid: x over strips of a row, y over groups of 16
+// rows, z over blocks of 4·TN4 columns.
+// Flags: AVEC4 (the channels read as vec4), CVEC4. Defines: TM, TN4, KW, WIN (TM + KW − 1).
+#import epilogue
+#import operands
+#import cpu_c
+
+@compute @workgroup_size(16, 1, 1)
+fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let out_h = p.m / p.out_w;
+    let oy = wid.y * 16u + lid.x;
+    let x0 = wid.x * ${TM}u;
+    let col0 = wid.z * (4u * ${TN4}u);
+    let ldb4 = p.ldb / 4u;
+    let cb = col0 / 4u;
+    let kq = p.k / A_LANES;
+    let kh = p.ntaps / ${KW}u;
+    // Rows past the image re-read its last row; their results are never stored.
+    let y = i32(min(oy, out_h - 1u)) - i32(p.pad);
+    let wx = i32(x0) - i32(p.pad);
+#for I in 0..TM
+#for J in 0..TN4
+    var acc${I}_${J} = vec4<f32>(0.0);
+#endfor
+#endfor
+    for (var ky = 0u; ky < kh; ky++) {
+        let iy = y + i32(ky);
+        let row_on = iy >= 0 && iy < i32(p.in_h);
+        let row = min(u32(max(iy, 0)), p.in_h - 1u) * p.in_w;
+#for W in 0..WIN
+        let on${W} = row_on && wx + ${W} >= 0 && wx + ${W} < i32(p.in_w);
+        let base${W} = ((row + min(u32(max(wx + ${W}, 0)), p.in_w - 1u)) * p.x_stride + p.x_off) / A_LANES;
+#endfor
+        let brow = ky * ${KW}u * p.b_tap + p.b_off;
+        for (var kk = 0u; kk < kq; kk++) {
+#for W in 0..WIN
+            let a${W} = select(AV(0.0), a[base${W} + kk], on${W});
+#endfor
+#for X in 0..KW
+#ifdef AVEC4
+            let bb${X} = (brow + ${X}u * p.b_tap + kk * 4u) * ldb4 + cb;
+#for R in 0..4
+#for J in 0..TN4
+            let b${X}_${R}_${J} = b[bb${X} + ${R}u * ldb4 + ${J}u];
+#endfor
+#endfor
+#for I in 0..TM
+#for J in 0..TN4
+            acc${I}_${J} += a${I+X}.x * b${X}_0_${J} + a${I+X}.y * b${X}_1_${J} + a${I+X}.z * b${X}_2_${J} + a${I+X}.w * b${X}_3_${J};
+#endfor
+#endfor
+#else
+            let bb${X} = (brow + ${X}u * p.b_tap + kk) * ldb4 + cb;
+#for J in 0..TN4
+            let b${X}_${J} = b[bb${X} + ${J}u];
+#endfor
+#for I in 0..TM
+#for J in 0..TN4
+            acc${I}_${J} += a${I+X} * b${X}_${J};
+#endfor
+#endfor
+#endif
+#endfor
+        }
+    }
+    if (oy >= out_h) {
+        return;
+    }
+    let r0 = oy * p.out_w + x0;
+    let count = min(${TM}u, p.out_w - x0);
+#for I in 0..TM
+    if (${I}u < count) {
+#for J in 0..TN4
+        store4(r0 + ${I}u, col0 + ${J}u * 4u, acc${I}_${J});
+#endfor
+    }
+#endfor
+    if (has_epilogue()) {
+        for (var i = 0u; i < count; i++) {
+            for (var j = 0u; j < 4u * ${TN4}u; j += 4u) {
+                finish4(r0 + i, col0 + j);
+            }
+        }
+    }
+}
