@@ -7,11 +7,15 @@ use dcirnet::GpuContext;
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-/// `bench backbone [--config paper|tiny] [--size HxW]`
+/// `bench backbone [--config paper|tiny] [--size HxW] [--top N]` (`--top`: the N slowest nodes)
 pub fn run(args: &[String]) -> Result<(), String> {
     let cfg = DcirConfig::preset(crate::flag(args, "--config").unwrap_or("paper"))
         .map_err(|e| e.to_string())?;
     let (h, w) = crate::parse_size(crate::flag(args, "--size").unwrap_or("224x224"))?;
+    let top: usize = crate::flag(args, "--top")
+        .unwrap_or("0")
+        .parse()
+        .map_err(|_| "bad --top")?;
     let ctx = GpuContext::new().map_err(|e| e.to_string())?;
     println!(
         "adapter: {} / kernel profile {}",
@@ -97,5 +101,6 @@ pub fn run(args: &[String]) -> Result<(), String> {
             ms.join(", ")
         );
     }
+    crate::bench_heads::print_top_nodes(&p, &times, top);
     Ok(())
 }

@@ -129,10 +129,16 @@ pub fn run(args: &[String]) -> Result<(), String> {
         tf as f64 / 1e9,
         tf as f64 / tt / 1e9
     );
+    print_top_nodes(&p, &times, top);
+    Ok(())
+}
+
+/// The `top` slowest nodes of `p` (per-node `times` in seconds): label, ms, GFLOP, GFLOP/s.
+pub(crate) fn print_top_nodes(p: &PreparedGraph, times: &[f64], top: usize) {
     let mut nodes: Vec<(f64, &str, u64)> = p
         .nodes()
         .iter()
-        .zip(&times)
+        .zip(times)
         .map(|(n, &t)| (t, n.label.as_str(), n.flops))
         .collect();
     nodes.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -145,5 +151,4 @@ pub fn run(args: &[String]) -> Result<(), String> {
             *f as f64 / t / 1e9
         );
     }
-    Ok(())
 }

@@ -2,7 +2,7 @@
 //!
 //! - `bench gemm [--profile cpu|gpu|both] [--min-seconds S]`: GEMM GFLOP/s on the Swin-T shapes
 //!   and 1024³ for each kernel profile, next to a CPU sgemm (matrixmultiply) in the same run.
-//! - `bench backbone [--config paper|tiny] [--size HxW]`: per-stage time and GFLOP/s of one Swin
+//! - `bench backbone [--config paper|tiny] [--size HxW] [--top N]`: per-stage time and GFLOP/s of one Swin
 //!   branch against the GEMM ceiling of the same run.
 //! - `bench conv [--profile cpu|gpu|both] [--min-seconds S] [--quick] [--only A,B]`: implicit-GEMM conv
 //!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
