@@ -9,7 +9,8 @@
 // Geometry and the epilogue are those of gemm_cpu (`GemmParams`: kw = KW, stride 1, the grid
 // `in_h × in_w`, `m / out_w` output rows). Grid: x over strips of a row, y over groups of 16
 // rows, z over blocks of 4·TN4 columns.
-// Flags: AVEC4 (the channels read as vec4), CVEC4. Defines: TM, TN4, KW, WIN (TM + KW − 1).
+// Flags: AVEC4 (the channels read as vec4), CVEC4. Defines: TM, TN4, KW (the kernel width, 3
+// or 7), WIN (TM + KW − 1).
 #import epilogue
 #import operands
 #import cpu_c

@@ -195,20 +195,21 @@ fn conv2d_matches_reference_in_both_profiles() {
     }
 }
 
-/// Narrow stride-1 3×3 convs, which the CPU profile runs as strip convs
-/// (`gemm::StripConv`): the refinement's N = 3, 8 and 24 and an N that is no multiple of 4,
-/// vec4 and scalar channels, pad 1 and 0, maps whose width and height leave the last strip and
-/// the last group of 16 rows partly outside the image, every epilogue.
+/// Narrow stride-1 3×3 and 7×7 convs, which the CPU profile runs as strip convs
+/// (`gemm::StripConv`): the refinement's N = 3, 8 and 24, the fusion gates' 7×7 N = 6 and Ns
+/// that are no multiple of 4, vec4 and scalar channels, pads from 0 to 3, maps whose width and
+/// height leave the last strip and the last group of 16 rows partly outside the image, every
+/// epilogue.
 #[test]
-fn narrow_conv3x3_matches_reference_in_both_profiles() {
+fn narrow_conv_matches_reference_in_both_profiles() {
     for profile in KernelProfile::ALL {
         let mut r = rng(1400 + profile as u64);
-        let mut case = |cin: usize, cout: usize, pad: usize, act: Act, residual: bool| ConvCase {
+        let mut case = |k, cin, cout, pad, act, residual: bool| ConvCase {
             h: size(&mut r, 17, 40),
             w: size(&mut r, 17, 53),
             cin,
             cout,
-            k: 3,
+            k,
             stride: 1,
             pad,
             bias: true,
@@ -217,11 +218,13 @@ fn narrow_conv3x3_matches_reference_in_both_profiles() {
             residual,
         };
         let cases = [
-            case(16, 3, 1, Act::Relu, true),
-            case(4 * 2 + 3, 8, 1, Act::Silu, false),
-            case(20, 24, 0, Act::Gelu, false),
-            case(7, 5, 1, Act::None, true),
-            case(64, 1, 1, Act::Relu, false),
+            case(3, 16, 3, 1, Act::Relu, true),
+            case(3, 4 * 2 + 3, 8, 1, Act::Silu, false),
+            case(3, 20, 24, 0, Act::Gelu, false),
+            case(3, 7, 5, 1, Act::None, true),
+            case(3, 64, 1, 1, Act::Relu, false),
+            case(7, 64, 6, 3, Act::Silu, false),
+            case(7, 9, 3, 2, Act::None, true),
         ];
         for (i, case) in cases.iter().enumerate() {
             let shaders = check_conv(profile, case, 1500 + i as u64);

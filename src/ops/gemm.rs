@@ -7,7 +7,8 @@
 //!   conv, a matrix being a 1×1 conv over an `M × 1` grid ([`GemmParams::new`]), so Linear
 //!   layers and convs share one compiled body, and it has no resampling A-read
 //!   ([`fuses_resample`]): lavapipe compiles each body for tens of seconds (notes/cold-start.md).
-//!   Narrow stride-1 3×3 convs run as a [`StripConv`] instead (`shaders/conv_strip_cpu.wgsl`);
+//!   Narrow stride-1 3×3 and 7×7 convs run as a [`StripConv`] instead
+//!   (`shaders/conv_strip_cpu.wgsl`);
 //! - [`KernelProfile::Gpu`]: 128×128, 128×64 or 64×64 workgroup tiles ([`GpuTile::for_problem`]),
 //!   each invocation an 8×8, 8×4 or 4×4 block of C in registers, K in double-buffered slices of
 //!   workgroup memory read as vec4 (`shaders/gemm_gpu.wgsl`, `notes/gpu-kernels.md`).
@@ -26,42 +27,42 @@ pub const B_ALIGN: usize = 16;
 
 /// The CPU profile's direct convolution for narrow C (`shaders/conv_strip_cpu.wgsl`): each
 /// invocation owns a strip of [`StripConv::TM`] adjacent output pixels of one image row × 4
-/// channels, so that the three taps of a kernel row share the loads of one input window and B is
-/// read at the same address by the whole workgroup. It serves the stride-1 3×3 convs that the
-/// GEMM's 16-column blocks would pad most (the refinement's N = 3, 8 and 24): 1.1× to 3.3×
-/// faster than `gemm_cpu` there on lavapipe, no faster at N a multiple of 16
-/// (notes/thin-layers.md).
+/// channels, so that the taps of a kernel row share the loads of one input window and B is read
+/// at the same address by the whole workgroup. It serves the stride-1 3×3 and 7×7 convs that
+/// the GEMM's 16-column blocks would pad most (the refinement's N = 3, 8 and 24, the fusion
+/// gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu` there on lavapipe, no faster at N a
+/// multiple of 16 (notes/thin-layers.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StripConv;
 
 impl StripConv {
     /// Output pixels per invocation.
     pub const TM: usize = 16;
-    /// Taps per kernel row.
-    pub const KW: usize = 3;
+    /// Kernel widths with a compiled strip kernel (each its own pipeline: the window is unrolled).
+    pub const KW: [usize; 2] = [3, 7];
     /// Columns of C per invocation.
     pub const TN: usize = 4;
 
     /// Whether `profile` runs a GEMM reading A as `a` with `params` (C `params.m × params.n`)
-    /// as a strip conv: CPU profile, a conv read directly, stride 1, [`Self::KW`] taps wide,
-    /// and fewer columns to compute in 4-column blocks than in the GEMM's 16-column ones.
+    /// as a strip conv: CPU profile, a conv read directly, stride 1, one of the [`Self::KW`]
+    /// widths, and fewer columns to compute in 4-column blocks than in the GEMM's 16-column ones.
     pub fn applies(profile: KernelProfile, a: AMode, params: &GemmParams) -> bool {
         let n = params.n as usize;
         profile == KernelProfile::Cpu
             && a == AMode::Im2col
             && params.stride == 1
-            && params.kw as usize == Self::KW
+            && Self::KW.contains(&(params.kw as usize))
             && n.next_multiple_of(Self::TN) < n.next_multiple_of(16)
     }
 
-    /// The kernel: A read as vec4 along the channels where `avec4`, C written as vec4 where
-    /// `cvec4`.
-    pub fn key(avec4: bool, cvec4: bool) -> KernelKey {
+    /// The kernel for a conv `kw` taps wide: A read as vec4 along the channels where `avec4`,
+    /// C written as vec4 where `cvec4`.
+    pub fn key(kw: usize, avec4: bool, cvec4: bool) -> KernelKey {
         let mut d = Defines::new();
         d.set("TM", Self::TM as u32)
             .set("TN4", (Self::TN / 4) as u32)
-            .set("KW", Self::KW as u32)
-            .set("WIN", (Self::TM + Self::KW - 1) as u32)
+            .set("KW", kw as u32)
+            .set("WIN", (Self::TM + kw - 1) as u32)
             .flag_if("AVEC4", avec4)
             .flag_if("CVEC4", cvec4);
         KernelKey::new("conv_strip_cpu", d)
@@ -593,7 +594,7 @@ pub fn dispatches(
         let [x, y, _] = workgroups(profile, m, n);
         let d = if StripConv::applies(profile, variant.a, params) {
             Dispatch::new(
-                StripConv::key(variant.avec4, variant.cvec4),
+                StripConv::key(params.kw as usize, variant.avec4, variant.cvec4),
                 StripConv::workgroups(params),
             )
         } else {
@@ -660,9 +661,11 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
                     ..plain
                 });
             }
-            strips = [(false, false), (false, true), (true, false), (true, true)]
-                .map(|(avec4, cvec4)| StripConv::key(avec4, cvec4))
-                .to_vec();
+            for kw in StripConv::KW {
+                for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
+                    strips.push(StripConv::key(kw, avec4, cvec4));
+                }
+            }
         }
         KernelProfile::Gpu => {
             let bits = profile.gpu_flag_values();
