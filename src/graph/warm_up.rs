@@ -162,12 +162,21 @@ impl PreparedGraph {
         Ok(std::mem::take(&mut report.steps))
     }
 
-    /// Splits `firsts` into this device's share and a helper's, longest first onto the less
-    /// loaded one, with the WGSL length as the estimate of compile time (the unrolled GEMM bodies
-    /// are both the longest and the slowest). Kernels with texture bindings stay here.
+    /// Splits `firsts` into this device's share and a helper's, costliest first onto the less
+    /// loaded one. The estimate of a kernel's compile time is its WGSL length, scaled up by the
+    /// accumulators (`var acc…`) its unrolled body keeps live: LLVM's register allocation is
+    /// what grows with them. On lavapipe, compile seconds per WGSL kilobyte measured 1.4 for
+    /// `gemm_cpu` (96 accumulators), 0.66 for the propagation step (4) and 0.32–0.37 for the
+    /// strip convs (16), so the length alone put the GEMM body and the 7×7 strip conv on one
+    /// core (notes/thin-layers.md). Kernels with texture bindings stay here.
     #[cfg(not(target_arch = "wasm32"))]
     fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
-        let cost = |i: usize| self.dispatch_kernel(i).wgsl().map_or(0, |w| w.len());
+        let cost = |i: usize| {
+            self.dispatch_kernel(i).wgsl().map_or(0, |w| {
+                let accumulators = w.matches("var acc").count();
+                w.len() * (32 + accumulators) / 32
+            })
+        };
         let mut by_cost: Vec<(usize, usize)> = firsts.iter().map(|&i| (cost(i), i)).collect();
         by_cost.sort_by(|a, b| b.cmp(a));
         let (mut mine, mut theirs) = (Vec::new(), Vec::new());
