@@ -6,13 +6,15 @@
 // columns of 16 consecutive image rows, so B's addresses are the same in every invocation:
 // lavapipe then loads each B value once and broadcasts it, where an address that differs between
 // invocations costs a guarded load per invocation (notes/thin-layers.md).
-// Geometry and the epilogue are those of gemm_cpu (`GemmParams`: kw = KW, stride 1, the grid
+// Geometry, the A-read (snippet im2col) and the epilogue are those of gemm_cpu (`GemmParams`:
+// kw = KW, stride 1, the grid
 // `in_h × in_w`, `m / out_w` output rows). Grid: x over strips of a row, y over groups of 16
 // rows, z over blocks of 4·TN4 columns.
 // Flags: AVEC4 (the channels read as vec4), CVEC4. Defines: TM, TN4, KW (the kernel width, 3
 // or 7), WIN (TM + KW − 1).
 #import epilogue
 #import operands
+#import im2col
 #import cpu_c
 
 @compute @workgroup_size(16, 1, 1)
@@ -34,17 +36,13 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #endfor
     for (var ky = 0u; ky < kh; ky++) {
-        let iy = y + i32(ky);
-        let row_on = iy >= 0 && iy < i32(p.in_h);
-        let row = min(u32(max(iy, 0)), p.in_h - 1u) * p.in_w;
 #for W in 0..WIN
-        let on${W} = row_on && wx + ${W} >= 0 && wx + ${W} < i32(p.in_w);
-        let base${W} = ((row + min(u32(max(wx + ${W}, 0)), p.in_w - 1u)) * p.x_stride + p.x_off) / A_LANES;
+        let s${W} = conv_source(vec2<i32>(y, wx), vec2<i32>(i32(ky), ${W}i));
 #endfor
         let brow = ky * ${KW}u * p.b_tap + p.b_off;
         for (var kk = 0u; kk < kq; kk++) {
 #for W in 0..WIN
-            let a${W} = select(AV(0.0), a[base${W} + kk], on${W});
+            let a${W} = a_load(s${W}, kk);
 #endfor
 #for X in 0..KW
 #ifdef AVEC4

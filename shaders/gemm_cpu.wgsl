@@ -17,10 +17,6 @@
 #import im2col
 #import cpu_c
 
-fn a_load(s: ASrc, kk: u32) -> AV {
-    return select(AV(0.0), a[s.base + kk], s.on);
-}
-
 @compute @workgroup_size(4, 4, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let cbs = p.col_blocks;

@@ -58,3 +58,9 @@ fn conv_source(origin: vec2<i32>, t: vec2<i32>) -> ASrc {
 #endif
     return s;
 }
+
+// Element kk (channels, or channel quads with AVEC4) of a direct (not resampled) source: zero
+// outside the grid.
+fn a_load(s: ASrc, kk: u32) -> AV {
+    return select(AV(0.0), a_at(s.base + kk), s.on);
+}
