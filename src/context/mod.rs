@@ -3,11 +3,16 @@
 //! A context is either created headless ([`GpuContext::new`]) or wraps a device that a host
 //! application already owns ([`GpuContext::from_device`]).
 
+#[cfg(not(target_arch = "wasm32"))]
+mod compile;
 mod pipelines;
 mod profile;
 
+#[cfg(not(target_arch = "wasm32"))]
+pub use compile::{binds_buffers_only, compile_cost, compile_once, Compiled};
+
 pub use pipelines::{
-    build as build_pipeline, BindingKind, BindingSignature, Pipeline, PipelineCache,
+    build as build_pipeline, pipeline_line, BindingKind, BindingSignature, Pipeline, PipelineCache,
 };
 pub use profile::KernelProfile;
 

@@ -53,6 +53,8 @@ impl PipelineCache {
             return Ok(p.clone());
         }
         let pipeline = Arc::new(build(device, key, signature)?);
+        #[cfg(all(feature = "testing", not(target_arch = "wasm32")))]
+        log_built(key, signature);
         self.lock().insert(map_key, pipeline.clone());
         Ok(pipeline)
     }
@@ -72,6 +74,29 @@ impl PipelineCache {
     ) -> std::sync::MutexGuard<'_, HashMap<(KernelKey, BindingSignature), Arc<Pipeline>>> {
         // A panic while holding the lock cannot leave the map inconsistent: take it anyway.
         self.pipelines.lock().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+/// The line of a pipeline in `tests/golden/test-kernels.txt`: its variant and its signature.
+pub fn pipeline_line(key: &KernelKey, signature: &[(u32, BindingKind)]) -> String {
+    format!("{key}\t{signature:?}")
+}
+
+/// With `DCIRNET_PIPELINE_LOG` set (test builds only), appends each pipeline a cache builds to
+/// that file: how `bash xtask/test-kernels.sh` finds the kernels the test suite uses.
+#[cfg(all(feature = "testing", not(target_arch = "wasm32")))]
+fn log_built(key: &KernelKey, signature: &[(u32, BindingKind)]) {
+    use std::io::Write;
+    let Some(path) = std::env::var_os("DCIRNET_PIPELINE_LOG") else {
+        return;
+    };
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path);
+    if let Ok(mut f) = file {
+        // One write per line: appends from concurrent test processes do not interleave.
+        let _ = f.write_all(format!("{}\n", pipeline_line(key, signature)).as_bytes());
     }
 }
 

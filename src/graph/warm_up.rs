@@ -13,7 +13,7 @@
 use super::PreparedGraph;
 use crate::context::GpuContext;
 #[cfg(not(target_arch = "wasm32"))]
-use crate::context::{build_pipeline, BindingKind};
+use crate::context::{binds_buffers_only, compile_cost, compile_once};
 use crate::error::Result;
 #[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
@@ -162,20 +162,14 @@ impl PreparedGraph {
         Ok(std::mem::take(&mut report.steps))
     }
 
-    /// Splits `firsts` into this device's share and a helper's, costliest first onto the less
-    /// loaded one. The estimate of a kernel's compile time is its WGSL length, scaled up by the
-    /// accumulators (`var acc…`) its unrolled body keeps live: LLVM's register allocation is
-    /// what grows with them. On lavapipe, compile seconds per WGSL kilobyte measured 1.4 for
-    /// `gemm_cpu` (96 accumulators), 0.66 for the propagation step (4) and 0.32–0.37 for the
-    /// strip convs (16), so the length alone put the GEMM body and the 7×7 strip conv on one
-    /// core (notes/thin-layers.md). Kernels with texture bindings stay here.
+    /// Splits `firsts` into this device's share and a helper's, costliest first ([`compile_cost`])
+    /// onto the less loaded one. Kernels with texture bindings stay here.
     #[cfg(not(target_arch = "wasm32"))]
     fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
         let cost = |i: usize| {
-            self.dispatch_kernel(i).wgsl().map_or(0, |w| {
-                let accumulators = w.matches("var acc").count();
-                w.len() * (32 + accumulators) / 32
-            })
+            self.dispatch_kernel(i)
+                .wgsl()
+                .map_or(0, |w| compile_cost(&w))
         };
         let mut by_cost: Vec<(usize, usize)> = firsts.iter().map(|&i| (cost(i), i)).collect();
         by_cost.sort_by(|a, b| b.cmp(a));
@@ -183,10 +177,7 @@ impl PreparedGraph {
         let (mut mine_cost, mut theirs_cost) = (0, 0);
         for (c, i) in by_cost {
             let (sig, _) = self.dispatch_interface(i);
-            let buffers_only = sig
-                .iter()
-                .all(|&(_, k)| !matches!(k, BindingKind::Texture | BindingKind::StorageTextureR32));
-            if buffers_only && theirs_cost < mine_cost {
+            if binds_buffers_only(sig) && theirs_cost < mine_cost {
                 theirs.push(i);
                 theirs_cost += c;
             } else {
@@ -217,63 +208,12 @@ impl PreparedGraph {
         Ok(start.elapsed())
     }
 
-    /// Builds dispatch `i`'s pipeline on another device and dispatches it once on one workgroup,
-    /// with its real parameters and small zeroed buffers in place of its tensors (out-of-bounds
-    /// accesses are clamped by wgpu's bounds checks), so that the driver compiles it there.
+    /// Compiles dispatch `i`'s kernel on another device by one dispatch with its real
+    /// parameters ([`compile_once`]).
     #[cfg(not(target_arch = "wasm32"))]
     fn compile_on(&self, device: &wgpu::Device, queue: &wgpu::Queue, i: usize) -> Result<()> {
         let (signature, params) = self.dispatch_interface(i);
-        let pipeline = build_pipeline(device, self.dispatch_kernel(i), signature)?;
-        let mut uniform = vec![0u32; 64];
-        uniform[..params.len().min(64)].copy_from_slice(&params[..params.len().min(64)]);
-        let buffers: Vec<wgpu::Buffer> = signature
-            .iter()
-            .map(|&(_, kind)| {
-                let (usage, bytes) = match kind {
-                    BindingKind::Uniform => (wgpu::BufferUsages::UNIFORM, 256),
-                    _ => (wgpu::BufferUsages::STORAGE, 64 << 10),
-                };
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("dcirnet/compile-helper"),
-                    size: bytes,
-                    usage: usage | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                })
-            })
-            .collect();
-        for (&(_, kind), b) in signature.iter().zip(&buffers) {
-            if kind == BindingKind::Uniform {
-                queue.write_buffer(b, 0, bytemuck::cast_slice(&uniform));
-            }
-        }
-        let entries: Vec<wgpu::BindGroupEntry> = signature
-            .iter()
-            .zip(&buffers)
-            .map(|(&(binding, _), b)| wgpu::BindGroupEntry {
-                binding,
-                resource: b.as_entire_binding(),
-            })
-            .collect();
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("dcirnet/compile-helper"),
-            layout: &pipeline.layout,
-            entries: &entries,
-        });
-        let mut encoder = device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&pipeline.pipeline);
-            pass.set_bind_group(0, &bind_group, &[]);
-            pass.dispatch_workgroups(1, 1, 1);
-        }
-        queue.submit([encoder.finish()]);
-        device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map(|_| ())
-            .map_err(|e| crate::error::Error::Gpu {
-                action: "compiling kernels on a second device".into(),
-                reason: e.to_string(),
-            })
+        compile_once(device, queue, self.dispatch_kernel(i), signature, params)
     }
 }
 

@@ -1,0 +1,182 @@
+//! Compiling kernels before their first real dispatch, on several cores.
+//!
+//! Mesa's lavapipe runs LLVM on a pipeline at its first dispatch, on the queue thread of the
+//! device it was dispatched on, and keeps the machine code in its on-disk shader cache, keyed by
+//! the shader. So each extra device of the same adapter compiles on another core, and every later
+//! device (of this process or another) loads the result from the cache.
+//! [`GpuContext::precompile`] spreads a list of kernels over such devices, costliest first; the
+//! graph's warm-up ([`PreparedGraph::warm_up`](crate::graph::PreparedGraph::warm_up)) uses the
+//! same one-workgroup dispatch ([`compile_once`]) and cost estimate ([`compile_cost`]).
+
+use super::{build_pipeline, BindingKind, BindingSignature, GpuContext};
+use crate::error::{Error, Result};
+use crate::shader::KernelKey;
+use std::sync::{mpsc, Mutex};
+use std::time::{Duration, Instant};
+
+/// An estimate of how long a driver that compiles at first dispatch takes over `wgsl`, in no
+/// particular unit: the WGSL length, scaled up by the accumulators (`var acc…`) its unrolled body
+/// keeps live, since LLVM's register allocation is what grows with them. On lavapipe, compile
+/// seconds per WGSL kilobyte measured 1.4 for `gemm_cpu` (96 accumulators), 0.66 for the
+/// propagation step (4) and 0.32–0.37 for the strip convs (16) (notes/thin-layers.md).
+pub fn compile_cost(wgsl: &str) -> usize {
+    let accumulators = wgsl.matches("var acc").count();
+    wgsl.len() * (32 + accumulators) / 32
+}
+
+/// Builds `key`'s pipeline with `signature` on `device` and dispatches it once on one workgroup,
+/// with `params` in its uniform block (zero-padded) and small zeroed buffers for its tensors
+/// (accesses past them are clamped by wgpu's bounds checks), then waits: on a driver that
+/// compiles at first dispatch, this is the compile. Only for kernels that bind buffers.
+pub fn compile_once(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    key: &KernelKey,
+    signature: &[(u32, BindingKind)],
+    params: &[u32],
+) -> Result<()> {
+    let pipeline = build_pipeline(device, key, signature)?;
+    let mut uniform = vec![0u32; 64];
+    let n = params.len().min(uniform.len());
+    uniform[..n].copy_from_slice(&params[..n]);
+    let buffers: Vec<wgpu::Buffer> = signature
+        .iter()
+        .map(|&(_, kind)| {
+            let (usage, bytes) = match kind {
+                BindingKind::Uniform => (wgpu::BufferUsages::UNIFORM, 256),
+                _ => (wgpu::BufferUsages::STORAGE, 64 << 10),
+            };
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("dcirnet/compile"),
+                size: bytes,
+                usage: usage | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        })
+        .collect();
+    for (&(_, kind), b) in signature.iter().zip(&buffers) {
+        if kind == BindingKind::Uniform {
+            queue.write_buffer(b, 0, bytemuck::cast_slice(&uniform));
+        }
+    }
+    let entries: Vec<wgpu::BindGroupEntry> = signature
+        .iter()
+        .zip(&buffers)
+        .map(|(&(binding, _), b)| wgpu::BindGroupEntry {
+            binding,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("dcirnet/compile"),
+        layout: &pipeline.layout,
+        entries: &entries,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline.pipeline);
+        pass.set_bind_group(0, &bind_group, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+    }
+    queue.submit([encoder.finish()]);
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map(|_| ())
+        .map_err(|e| Error::Gpu {
+            action: format!("compiling kernel {key}"),
+            reason: e.to_string(),
+        })
+}
+
+/// Whether `signature` binds only buffers (what [`compile_once`] can dispatch).
+pub fn binds_buffers_only(signature: &[(u32, BindingKind)]) -> bool {
+    signature
+        .iter()
+        .all(|&(_, k)| !matches!(k, BindingKind::Texture | BindingKind::StorageTextureR32))
+}
+
+/// One kernel compiled by [`GpuContext::precompile`].
+#[derive(Clone, Debug)]
+pub struct Compiled {
+    /// The kernel variant.
+    pub kernel: String,
+    /// Wall time of its first dispatch: the compile, on a cold driver cache.
+    pub elapsed: Duration,
+}
+
+impl GpuContext {
+    /// Compiles each of `kernels` (variant and binding signature; buffers only) by one
+    /// dispatch of one workgroup with a zeroed uniform block, on one extra device per core
+    /// where the adapter compiles at first dispatch and shares a disk cache (lavapipe:
+    /// [`GpuContext::compile_helper`]), else on this context's device. The costliest kernels
+    /// ([`compile_cost`]) go first, each to the next free device. Calls `progress` as each
+    /// one is done and returns them all. Graphs built afterwards on any device of the adapter
+    /// find their pipelines compiled.
+    pub fn precompile(
+        &self,
+        kernels: &[(KernelKey, BindingSignature)],
+        mut progress: impl FnMut(&Compiled),
+    ) -> Result<Vec<Compiled>> {
+        if let Some(k) = kernels.iter().find(|(_, s)| !binds_buffers_only(s)) {
+            return Err(Error::Gpu {
+                action: format!("compiling kernel {} ahead of time", k.0),
+                reason: "it binds a texture".into(),
+            });
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let helpers: Vec<_> = (0..cores).map_while(|_| self.compile_helper()).collect();
+        let mut order: Vec<usize> = (0..kernels.len()).collect();
+        order.sort_by_cached_key(|&i| kernels[i].0.wgsl().map_or(0, |w| compile_cost(&w)));
+        let compile = |device: &wgpu::Device, queue: &wgpu::Queue, i: usize| {
+            let (key, signature) = &kernels[i];
+            let start = Instant::now();
+            compile_once(device, queue, key, signature, &[]).map(|()| Compiled {
+                kernel: key.to_string(),
+                elapsed: start.elapsed(),
+            })
+        };
+        let mut done = Vec::with_capacity(kernels.len());
+        if helpers.is_empty() {
+            for i in order.into_iter().rev() {
+                let c = compile(self.device(), self.queue(), i)?;
+                progress(&c);
+                done.push(c);
+            }
+            return Ok(done);
+        }
+        // A queue of what is left, costliest last: each helper takes the next one when free.
+        let left = Mutex::new(order);
+        std::thread::scope(|scope| {
+            let (tx, rx) = mpsc::channel();
+            for (device, queue) in helpers {
+                let (tx, left, compile) = (tx.clone(), &left, &compile);
+                scope.spawn(move || loop {
+                    let next = left.lock().unwrap_or_else(|e| e.into_inner()).pop();
+                    let Some(i) = next else { break };
+                    let result = compile(&device, &queue, i);
+                    let failed = result.is_err();
+                    if tx.send(result).is_err() || failed {
+                        break;
+                    }
+                    // Dropping the device at the end lets Mesa finish writing its cache.
+                });
+            }
+            drop(tx);
+            for result in rx {
+                match result {
+                    Ok(c) => {
+                        progress(&c);
+                        done.push(c);
+                    }
+                    Err(e) => {
+                        // The helpers stop after their current kernel.
+                        left.lock().unwrap_or_else(|e| e.into_inner()).clear();
+                        return Err(e);
+                    }
+                }
+            }
+            Ok(done)
+        })
+    }
+}

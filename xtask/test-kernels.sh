@@ -1,0 +1,16 @@
+#!/bin/bash
+# Rewrites tests/golden/test-kernels.txt: the pipelines (kernel variant and binding signature)
+# that the README's test command builds, which `tests/adapter.rs` compiles ahead on every core.
+# Run it after adding tests or kernels; a stale list only makes a cold test phase slower.
+# usage: bash xtask/test-kernels.sh
+export VK_DRIVER_FILES=${VK_DRIVER_FILES:-$(ls /usr/share/vulkan/icd.d/lvp_icd*.json | head -n1)}
+cd "$(dirname "$0")/.." || exit 1
+log=$(mktemp)
+DCIRNET_PIPELINE_LOG=$log cargo test --release --workspace -- --test-threads=1 || exit 1
+{
+    echo "# The pipelines the test suite builds, one per line: variant, tab, binding signature."
+    echo "# Made by bash xtask/test-kernels.sh; tests/adapter.rs compiles these first."
+    sort -u "$log"
+} > tests/golden/test-kernels.txt
+rm -f "$log"
+echo "tests/golden/test-kernels.txt: $(grep -vc '^#' tests/golden/test-kernels.txt) pipelines"
