@@ -111,7 +111,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         {
             let xx = x0 + ${S}i - ${RM}i;
             let on = row_on && xx >= 0 && xx < i32(p.w);
-            seg[${S}] = state_part(row + u32(clamp(xx, 0i, i32(p.w) - 1i)), on, ${DY}i - ${RM}i, ${S}i - ${RM}i);
+            seg[${S}] = select(vec4<f32>(0.0), state[row + u32(clamp(xx, 0i, i32(p.w) - 1i))], on);
         }
 #endfor
 #for P in 0..PX
@@ -146,27 +146,6 @@ fn add_tap(acc: ptr<function, vec3<f32>>, kv: ptr<function, array<vec4<f32>, ${K
         (*acc).z += (*kv)[t / 4i][t % 4i] * s.z;
     }
 }
-
-#ifndef WORKGROUP_ROWS
-// State i (zero where `on` is false), loaded only in the components that a tap of the PX
-// pixels uses at row offset dy and segment offset sx (from the first pixel): the 3x3 state only
-// near the centre row, the 5x5 one a little wider. Both offsets are constants once unrolled, so
-// the unused loads are dropped at compile time (a lane-varying load costs one guarded load per
-// lane and component on lavapipe).
-fn state_part(i: u32, on: bool, dy: i32, sx: i32) -> vec4<f32> {
-    var s = vec4<f32>(0.0);
-    if (on) {
-        if (abs(dy) <= ${R0}i && sx >= -${R0}i && sx < ${PX}i + ${R0}i) {
-            s.x = state[i].x;
-        }
-        if (abs(dy) <= ${R1}i && sx >= -${R1}i && sx < ${PX}i + ${R1}i) {
-            s.y = state[i].y;
-        }
-        s.z = state[i].z;
-    }
-    return s;
-}
-#endif
 
 fn store(i: u32, acc: vec3<f32>) {
     let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
