@@ -8,7 +8,7 @@
 //! graph's warm-up ([`PreparedGraph::warm_up`](crate::graph::PreparedGraph::warm_up)) uses the
 //! same one-workgroup dispatch ([`compile_once`]) and cost estimate ([`compile_cost`]).
 
-use super::{build_pipeline, BindingKind, BindingSignature, GpuContext};
+use super::{build_pipeline, BindingKind, BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
 use crate::shader::KernelKey;
 use std::sync::{mpsc, Mutex};
@@ -24,10 +24,9 @@ pub fn compile_cost(wgsl: &str) -> usize {
     wgsl.len() * (32 + accumulators) / 32
 }
 
-/// Builds `key`'s pipeline with `signature` on `device` and dispatches it once on one workgroup,
-/// with `params` in its uniform block (zero-padded) and small zeroed buffers for its tensors
-/// (accesses past them are clamped by wgpu's bounds checks), then waits: on a driver that
-/// compiles at first dispatch, this is the compile. Only for kernels that bind buffers.
+/// Builds `key`'s pipeline with `signature` on `device` and dispatches it once on one workgroup
+/// ([`dispatch_once`]): on a driver that compiles at first dispatch, this is the compile. Only
+/// for kernels that bind buffers.
 pub fn compile_once(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
@@ -36,6 +35,22 @@ pub fn compile_once(
     params: &[u32],
 ) -> Result<()> {
     let pipeline = build_pipeline(device, key, signature)?;
+    dispatch_once(device, queue, &pipeline, signature, params).map_err(|reason| Error::Gpu {
+        action: format!("compiling kernel {key}"),
+        reason,
+    })
+}
+
+/// Dispatches `pipeline` (bound as `signature`, buffers only) once on one workgroup with
+/// `params` in its uniform block (zero-padded) and small zeroed buffers for its tensors
+/// (accesses past them are clamped by wgpu's bounds checks), then waits.
+pub fn dispatch_once(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    pipeline: &Pipeline,
+    signature: &[(u32, BindingKind)],
+    params: &[u32],
+) -> std::result::Result<(), String> {
     let mut uniform = vec![0u32; 64];
     let n = params.len().min(uniform.len());
     uniform[..n].copy_from_slice(&params[..n]);
@@ -83,10 +98,7 @@ pub fn compile_once(
     device
         .poll(wgpu::PollType::wait_indefinitely())
         .map(|_| ())
-        .map_err(|e| Error::Gpu {
-            action: format!("compiling kernel {key}"),
-            reason: e.to_string(),
-        })
+        .map_err(|e| e.to_string())
 }
 
 /// Whether `signature` binds only buffers (what [`compile_once`] can dispatch).

@@ -6,7 +6,6 @@
 
 use dcirnet::context::BindingKind;
 use dcirnet::shader::{Defines, KernelKey};
-use dcirnet::wgpu;
 use dcirnet::GpuContext;
 use std::time::Instant;
 
@@ -77,45 +76,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
             .get(device, &key, &sig)
             .map_err(|e| e.to_string())?;
         let create = t.elapsed().as_secs_f64();
-        let buffers: Vec<wgpu::Buffer> = sig
-            .iter()
-            .map(|&(_, kind)| {
-                let usage = if kind == BindingKind::Uniform {
-                    wgpu::BufferUsages::UNIFORM
-                } else {
-                    wgpu::BufferUsages::STORAGE
-                };
-                device.create_buffer(&wgpu::BufferDescriptor {
-                    label: None,
-                    size: 4096,
-                    usage,
-                    mapped_at_creation: false,
-                })
-            })
-            .collect();
-        let entries: Vec<wgpu::BindGroupEntry> = sig
-            .iter()
-            .zip(&buffers)
-            .map(|(&(binding, _), buffer)| wgpu::BindGroupEntry {
-                binding,
-                resource: buffer.as_entire_binding(),
-            })
-            .collect();
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: None,
-            layout: &pipeline.layout,
-            entries: &entries,
-        });
         let t = Instant::now();
-        let mut encoder = device.create_command_encoder(&Default::default());
-        {
-            let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&pipeline.pipeline);
-            pass.set_bind_group(0, &bind_group, &[]);
-            pass.dispatch_workgroups(1, 1, 1);
-        }
-        ctx.queue().submit([encoder.finish()]);
-        ctx.wait_idle().map_err(|e| e.to_string())?;
+        dcirnet::context::dispatch_once(device, ctx.queue(), &pipeline, &sig, &[])?;
         println!(
             "{key}: create {create:.2} s, first dispatch {:.2} s, WGSL {} lines",
             t.elapsed().as_secs_f64(),
