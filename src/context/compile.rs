@@ -137,7 +137,10 @@ impl GpuContext {
             });
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let helpers: Vec<_> = (0..cores).map_while(|_| self.compile_helper()).collect();
+        let mut devices: Vec<_> = (0..cores).map_while(|_| self.compile_helper()).collect();
+        if devices.is_empty() {
+            devices.push((self.device().clone(), self.queue().clone()));
+        }
         let mut order: Vec<usize> = (0..kernels.len()).collect();
         order.sort_by_cached_key(|&i| kernels[i].0.wgsl().map_or(0, |w| compile_cost(&w)));
         let compile = |device: &wgpu::Device, queue: &wgpu::Queue, i: usize| {
@@ -149,19 +152,13 @@ impl GpuContext {
             })
         };
         let mut done = Vec::with_capacity(kernels.len());
-        if helpers.is_empty() {
-            for i in order.into_iter().rev() {
-                let c = compile(self.device(), self.queue(), i)?;
-                progress(&c);
-                done.push(c);
-            }
-            return Ok(done);
-        }
-        // A queue of what is left, costliest last: each helper takes the next one when free.
+        // A queue of what is left, costliest last: each device takes the next one when free.
         let left = Mutex::new(order);
         std::thread::scope(|scope| {
             let (tx, rx) = mpsc::channel();
-            for (device, queue) in helpers {
+            // Each thread owns its device: dropping it at the end lets Mesa finish writing its
+            // cache entries.
+            for (device, queue) in devices {
                 let (tx, left, compile) = (tx.clone(), &left, &compile);
                 scope.spawn(move || loop {
                     let next = left.lock().unwrap_or_else(|e| e.into_inner()).pop();
@@ -171,7 +168,6 @@ impl GpuContext {
                     if tx.send(result).is_err() || failed {
                         break;
                     }
-                    // Dropping the device at the end lets Mesa finish writing its cache.
                 });
             }
             drop(tx);
@@ -182,7 +178,7 @@ impl GpuContext {
                         done.push(c);
                     }
                     Err(e) => {
-                        // The helpers stop after their current kernel.
+                        // The other devices stop after their current kernel.
                         left.lock().unwrap_or_else(|e| e.into_inner()).clear();
                         return Err(e);
                     }
