@@ -5,7 +5,9 @@
 //! the driver sees the address is uniform) and each lane keeps only TM x TN accumulators (12
 //! fit AVX2's 16 registers, where the kernel set's 24 x 16 block spills). Prints the driver's
 //! compile time (first dispatch), GFLOP/s and the error against a CPU sgemm, next to the
-//! kernel set's `gemm_cpu` on the same shape in the same run.
+//! kernel set's `gemm_cpu` on the same shape in the same run. Other blocks: `sg1`/`sg2`
+//! (subgroup broadcasts of A's rows), `texTM` (A and B read as textures) and `taTMxTNQ` (A read
+//! as a texture, B from a buffer at addresses the workgroup shares, as `gemm_cpu` reads it).
 
 use dcirnet::wgpu;
 use dcirnet::GpuContext;
@@ -154,6 +156,55 @@ fn source_texture(tm: usize) -> String {
     s
 }
 
+/// The A-texture variant (`--blocks ta24x4`, TM x TNQ): A read with `textureLoad` (K/4 x M
+/// texels) at rows that differ between the lanes, B read from a storage buffer at columns the
+/// eight invocations of a workgroup share (one load and a broadcast), the split of `gemm_cpu`;
+/// each invocation owns TM rows x 4·TNQ columns.
+fn source_texture_a(tm: usize, tnq: usize) -> String {
+    let mut s = String::new();
+    s += "struct Params { m: u32, n: u32, k: u32, pad: u32 }\n";
+    s += "@group(0) @binding(0) var<uniform> p: Params;\n";
+    s += "@group(0) @binding(1) var ta: texture_2d<f32>;\n";
+    s += "@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;\n";
+    s += "@group(0) @binding(3) var<storage, read_write> c: array<vec4<f32>>;\n";
+    s += "@compute @workgroup_size(8, 1, 1)\n";
+    s += "fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {\n";
+    s += &format!("    let cb = wid.x * {tnq}u;\n");
+    s += &format!("    let row0 = (wid.y * 8u + lid.x) * {tm}u;\n");
+    s += "    let nq = p.n / 4u;\n";
+    s += "    let kq = p.k / 4u;\n";
+    for i in 0..tm {
+        s += &format!("    let r{i} = i32(min(row0 + {i}u, p.m - 1u));\n");
+        for j in 0..tnq {
+            s += &format!("    var acc{i}_{j} = vec4<f32>(0.0);\n");
+        }
+    }
+    s += "    for (var kk = 0u; kk < kq; kk++) {\n";
+    for r in 0..4 {
+        for j in 0..tnq {
+            s += &format!("        let b{r}_{j} = b[(kk * 4u + {r}u) * nq + cb + {j}u];\n");
+        }
+    }
+    for i in 0..tm {
+        s += &format!("        let a{i} = textureLoad(ta, vec2<i32>(i32(kk), r{i}), 0);\n");
+        for j in 0..tnq {
+            s += &format!(
+                "        acc{i}_{j} += a{i}.x * b0_{j} + a{i}.y * b1_{j} + a{i}.z * b2_{j} + a{i}.w * b3_{j};\n"
+            );
+        }
+    }
+    s += "    }\n";
+    for i in 0..tm {
+        for j in 0..tnq {
+            s += &format!(
+                "    if (row0 + {i}u < p.m && cb + {j}u < nq) {{ c[(row0 + {i}u) * nq + cb + {j}u] = acc{i}_{j}; }}\n"
+            );
+        }
+    }
+    s += "}\n";
+    s
+}
+
 /// (first dispatch seconds, seconds per GEMM, max |gpu - cpu| / max |cpu|).
 fn time_block(
     ctx: &GpuContext,
@@ -171,6 +222,7 @@ fn time_block(
             match kind {
                 Kind::Subgroup => source_subgroup(tn),
                 Kind::Texture => source_texture(tm),
+                Kind::TextureA => source_texture_a(tm, tn),
                 Kind::Lanes => source(tm, tn),
             }
             .into(),
@@ -230,7 +282,13 @@ fn time_block(
             .create_view(&Default::default())
     };
     let (ta, tb);
-    let (ra, rb) = if kind == Kind::Texture {
+    let (ra, rb) = if kind == Kind::TextureA {
+        ta = texture("a", &a, k / 4, m);
+        (
+            wgpu::BindingResource::TextureView(&ta),
+            bb.as_entire_binding(),
+        )
+    } else if kind == Kind::Texture {
         ta = texture("a", &a, k / 4, m);
         tb = texture("b", &b, n / 4, k);
         (
@@ -264,6 +322,7 @@ fn time_block(
     });
     let groups = match kind {
         Kind::Texture => ((n / 4).div_ceil(8) as u32, m.div_ceil(tm) as u32),
+        Kind::TextureA => ((n / 4).div_ceil(tn) as u32, m.div_ceil(8 * tm) as u32),
         _ => (n.div_ceil(8 * tn) as u32, m.div_ceil(tm) as u32),
     };
     let run = |reps: usize| -> Result<f64, String> {
@@ -348,6 +407,15 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let (tm, tn, sg) = match b.as_str() {
                 "sg1" => (8, 1, Kind::Subgroup),
                 "sg2" => (8, 2, Kind::Subgroup),
+                t if t.starts_with("ta")
+                    && t[2..].split('x').all(|v| v.parse::<usize>().is_ok()) =>
+                {
+                    let v: Vec<usize> = t[2..].split('x').map(|x| x.parse().unwrap()).collect();
+                    let &[tm, tnq] = v.as_slice() else {
+                        return Err("A-texture blocks are taTMxTNQ".into());
+                    };
+                    (tm, tnq, Kind::TextureA)
+                }
                 t if t.starts_with("tex") && t[3..].parse::<usize>().is_ok() => {
                     (t[3..].parse().unwrap(), 4, Kind::Texture)
                 }
@@ -388,6 +456,7 @@ enum Kind {
     Lanes,
     Subgroup,
     Texture,
+    TextureA,
 }
 
 /// The default context's adapter with `SUBGROUP` added where it has it.

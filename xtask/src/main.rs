@@ -8,8 +8,13 @@
 //!   GFLOP/s on the decoder and refinement shapes, next to plain GEMMs of the same size.
 //! - `bench heads [--config paper|tiny] [--size HxW] [--cat auto|fused|materialise]`: per-node
 //!   time of the fusion modules, the decoder and the refinement on random weights.
-//! - `bench gemm-lanes [--blocks 12x1,6x2] [--sizes MxKxN,...]`: an experimental GEMM for CPU
-//!   adapters (lanes over columns, rows shared by the workgroup) next to `gemm_cpu`.
+//! - `bench propagate [--size HxW] [--steps T] [--runs N]`: the CSPN++ affinity normalisation and
+//!   propagation steps alone on random maps, against the GEMM ceiling of the same run.
+//! - `bench gemm-lanes [--blocks 12x1,6x2,sg1,tex16,ta24x4] [--sizes MxKxN,...]`: experimental
+//!   GEMMs for CPU adapters (lanes over columns, subgroup broadcasts, texture reads) next to
+//!   `gemm_cpu`.
+//! - `bench loads [--size HxW] [--vec4s Q]`: the cost of a per-pixel vec4 read on this adapter,
+//!   from a storage buffer and with `textureLoad`.
 //! - `bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] [--no-torch]
 //!   [--no-cold-start]`: the whole network end to end for both configurations, next to the PyTorch
 //!   reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against the GEMM
@@ -48,7 +53,9 @@ mod bench_conv;
 mod bench_gemm;
 mod bench_heads;
 mod bench_lanes;
+mod bench_loads;
 mod bench_model;
+mod bench_propagate;
 mod cdp;
 mod chromium;
 mod fuzz;
@@ -93,10 +100,12 @@ fn main() {
             Some("conv") => bench_conv::run(&args[2..]),
             Some("heads") => bench_heads::run(&args[2..]),
             Some("model") => bench_model::run(&args[2..]),
+            Some("propagate") => bench_propagate::run(&args[2..]),
             Some("gemm-lanes") => bench_lanes::run(&args[2..]),
+            Some("loads") => bench_loads::run(&args[2..]),
             Some("cold-start") => bench_model::cold_start_child(&args[2..]),
             other => Err(format!(
-                "unknown benchmark {other:?}; available: gemm, backbone, conv, heads, model"
+                "unknown benchmark {other:?}; available: gemm, backbone, conv, heads, model, propagate, gemm-lanes, loads"
             )),
         },
         _ => Err(
