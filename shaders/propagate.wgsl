@@ -2,7 +2,9 @@
 // state, stored together as one vec4 per pixel (D_0, D_1, D_2, 0). One step, per pixel:
 //     D_j ← (1 − φ_j)·Σ_{|dy|,|dx| ≤ R_j} K_j[(dy + R_j)·k_j + dx + R_j]·D_j[y + dy, x + dx] + φ_j·raw
 // with taps outside the image skipped (zero padding, no renormalisation). The kernels of a pixel
-// are packed in one tensor: K_0 at 0, K_1 at KOFF1, K_2 at KOFF2 (KQ vec4s per pixel). The 7x7
+// are packed in one texture-held tensor (`shaders/affinity.wgsl`), four taps a layer: K_0 from
+// tap 0, K_1 from KOFF1, K_2 from KOFF2 (KQ layers; a texel fetch costs lavapipe half a
+// buffer read at a lane-varying address, notes/thin-layers.md). The 7x7
 // window is unrolled; each invocation computes PX consecutive pixels of a row, loading the row
 // segment their windows cover (PX + 2·RM states) once per window row.
 // WORKGROUP_ROWS (the GPU profile): a 16×16 workgroup computes a 16×16 tile of pixels, one per
@@ -28,7 +30,7 @@ struct Params {
 @group(0) @binding(1) var<storage, read> d0: array<f32>;
 #else
 @group(0) @binding(1) var<storage, read> state: array<vec4<f32>>;
-@group(0) @binding(2) var<storage, read> kern: array<vec4<f32>>;
+@group(0) @binding(2) var kern: texture_2d_array<f32>;
 @group(0) @binding(3) var<storage, read> phi: array<f32>;
 @group(0) @binding(4) var<storage, read> raw: array<f32>;
 // Read and written only when p.mix is set (a step without it binds other tensors here).
@@ -63,7 +65,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let pix = py * p.w + px;
     var kv: array<vec4<f32>, ${KQ}>;
 #for Q in 0..KQ
-    kv[${Q}] = kern[pix * ${KQ}u + ${Q}u];
+    kv[${Q}] = textureLoad(kern, vec2<u32>(px, py), ${Q}u, 0);
 #endfor
     var acc = vec3<f32>(0.0);
 #for DY in 0..KW
@@ -93,10 +95,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     let base = u32(py) * p.w;
     // The PX pixels' kernels (a pixel past the row's end repeats the last one, never stored).
 #for P in 0..PX
-    let pix${P} = base + u32(min(x0 + ${P}i, i32(p.w) - 1i));
+    let col${P} = u32(min(x0 + ${P}i, i32(p.w) - 1i));
+    let pix${P} = base + col${P};
     var kv${P}: array<vec4<f32>, ${KQ}>;
 #for Q in 0..KQ
-    kv${P}[${Q}] = kern[pix${P} * ${KQ}u + ${Q}u];
+    kv${P}[${Q}] = textureLoad(kern, vec2<u32>(col${P}, u32(py)), ${Q}u, 0);
 #endfor
     var acc${P} = vec3<f32>(0.0);
 #endfor

@@ -13,7 +13,7 @@
 
 mod common;
 
-use dcirnet::context::{binds_buffers_only, pipeline_line, BindingSignature};
+use dcirnet::context::{compiles_once, pipeline_line, BindingSignature};
 use dcirnet::shader::KernelKey;
 use dcirnet::KernelProfile;
 use std::collections::HashMap;
@@ -53,11 +53,11 @@ fn every_listed_kernel_is_a_variant_of_the_ops() {
 #[test]
 fn the_kernels_the_tests_use_compile_on_the_adapter() {
     let variants = variants_by_line();
-    // The texture ends bind textures, which a one-workgroup compile cannot fake: their own
+    // The texture ends bind the host's textures, which a one-workgroup compile cannot fake: their own
     // tests compile them.
     let kernels: Vec<(KernelKey, BindingSignature)> = listed()
         .filter_map(|l| variants.get(l).cloned())
-        .filter(|(_, s)| binds_buffers_only(s))
+        .filter(|(_, s)| compiles_once(s))
         .collect();
     let ctx = common::ctx(KernelProfile::Cpu);
     let start = std::time::Instant::now();

@@ -230,3 +230,58 @@ fn f16_storage_is_checked_where_it_is_set_and_where_it_is_read() {
     let e = g.topological_order().unwrap_err().to_string();
     assert!(e.contains("'fc1'") && e.contains("must be f32"), "{e}");
 }
+
+/// A tensor held in a texture (`Layout::Texture`): its shape, its size against the device's
+/// texture limits and every binding of it are checked, each error naming the tensor.
+#[test]
+fn texture_held_tensors_are_checked_where_they_are_made_and_bound() {
+    use dcirnet::ops::cspn::{self, Head};
+    let c = ctx(KernelProfile::Cpu);
+    // The packed CSPN kernels are texture-held; a kernel that reads buffers cannot take them.
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let heads = [(8, "a3"), (24, "a5"), (48, "a7")].map(|(count, name)| Head {
+        tensor: g.input(name, &[6, 5, count]),
+        offset: 0,
+        count,
+    });
+    let kern = cspn::affinity(&mut g, heads, "kernels").unwrap();
+    let twice = elementwise::add(&mut g, kern.tensor, kern.tensor, "twice").unwrap();
+    g.mark_output(twice);
+    let err = g.topological_order().unwrap_err().to_string();
+    assert!(
+        err.contains("kernels") && err.contains("held in a texture") && err.contains("as a buffer"),
+        "{err}"
+    );
+    // Nor can it be viewed with another shape.
+    let err = g
+        .reshape(
+            kern.tensor,
+            &[30, cspn::Kernels::offset(kern.ks, 3)],
+            Layout::RowMajor,
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("kernels") && err.contains("texture"), "{err}");
+
+    // Channels must fill whole texels.
+    let mut g = Graph::new(KernelProfile::Cpu);
+    g.tensor("odd_channels", &[4, 4, 3], Layout::Texture);
+    let err = g.topological_order().unwrap_err().to_string();
+    assert!(
+        err.contains("odd_channels") && err.contains("multiple of 4"),
+        "{err}"
+    );
+
+    // A map wider than the device's largest texture is refused before anything is allocated.
+    let side = c.device().limits().max_texture_dimension_2d as usize + 1;
+    let mut g = Graph::new(KernelProfile::Cpu);
+    g.tensor("wide_map", &[1, side, 4], Layout::Texture);
+    let err = PreparedGraph::new(c, &g, "wide")
+        .err()
+        .expect("must fail")
+        .to_string();
+    assert!(
+        err.contains("wide_map") && err.contains("max_texture_dimension_2d"),
+        "{err}"
+    );
+}

@@ -817,11 +817,22 @@ fn affinity_and_propagation_match_reference_in_both_profiles() {
         let k3 = cpu::cspn::affinity(&slice_channels(&a35, 0, 8));
         let k5 = cpu::cspn::affinity(&slice_channels(&a35, 8, 24));
         let k7 = cpu::cspn::affinity(&a7);
-        let packed = Map::new(h, w, 84, got[0].clone());
-        assert_close(&slice_channels(&packed, 0, 9).data, &k3.data, TOL, "K3");
-        assert_close(&slice_channels(&packed, 9, 25).data, &k5.data, TOL, "K5");
-        assert_close(&slice_channels(&packed, 34, 49).data, &k7.data, TOL, "K7");
-        assert!(packed.data.chunks(84).all(|px| px[83] == 0.0), "padding");
+        // Each kernel starts a texel (four channels) of its own; the taps past k² are zero.
+        let ks = [3, 5, 7];
+        let off = |j| cspn::Kernels::offset(ks, j);
+        let packed = Map::new(h, w, off(3), got[0].clone());
+        for (j, want) in [&k3, &k5, &k7].into_iter().enumerate() {
+            let taps = ks[j] * ks[j];
+            let name = format!("K{}", ks[j]);
+            assert_close(
+                &slice_channels(&packed, off(j), taps).data,
+                &want.data,
+                TOL,
+                &name,
+            );
+            let pad = slice_channels(&packed, off(j) + taps, off(j + 1) - off(j) - taps);
+            assert!(pad.data.iter().all(|&v| v == 0.0), "{name} padding");
+        }
         let phi_m = Map::new(h, w, 3, phi.clone());
         let beta_m = Map::new(h, w, 3, beta.clone());
         let (want_m, want_l) =

@@ -26,7 +26,7 @@ pub fn compile_cost(wgsl: &str) -> usize {
 
 /// Builds `key`'s pipeline with `signature` on `device` and dispatches it once on one workgroup
 /// ([`dispatch_once`]): on a driver that compiles at first dispatch, this is the compile. Only
-/// for kernels that bind buffers.
+/// for kernels that bind tensors ([`compiles_once`]).
 pub fn compile_once(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
@@ -41,9 +41,10 @@ pub fn compile_once(
     })
 }
 
-/// Dispatches `pipeline` (bound as `signature`, buffers only) once on one workgroup with
-/// `params` in its uniform block (zero-padded) and small zeroed buffers for its tensors
-/// (accesses past them are clamped by wgpu's bounds checks), then waits.
+/// Dispatches `pipeline` (bound as `signature`, tensors only: [`compiles_once`]) once on one
+/// workgroup with `params` in its uniform block (zero-padded), small zeroed buffers for its
+/// buffer tensors and one-texel textures for its texture-held ones (accesses past them are
+/// clamped by wgpu's bounds checks), then waits.
 pub fn dispatch_once(
     device: &wgpu::Device,
     queue: &wgpu::Queue,
@@ -54,32 +55,60 @@ pub fn dispatch_once(
     let mut uniform = vec![0u32; 64];
     let n = params.len().min(uniform.len());
     uniform[..n].copy_from_slice(&params[..n]);
-    let buffers: Vec<wgpu::Buffer> = signature
+    if !compiles_once(signature) {
+        return Err(format!(
+            "{signature:?} binds a texture that is not a tensor's"
+        ));
+    }
+    enum Resource {
+        Buffer(wgpu::Buffer),
+        Texels(wgpu::TextureView),
+    }
+    let resources: Vec<Resource> = signature
         .iter()
         .map(|&(_, kind)| {
+            if kind.is_tensor_texture() {
+                let texture = device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("dcirnet/compile"),
+                    size: wgpu::Extent3d::default(),
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING
+                        | wgpu::TextureUsages::STORAGE_BINDING,
+                    view_formats: &[],
+                });
+                return Resource::Texels(texture.create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2Array),
+                    ..Default::default()
+                }));
+            }
             let (usage, bytes) = match kind {
                 BindingKind::Uniform => (wgpu::BufferUsages::UNIFORM, 256),
                 _ => (wgpu::BufferUsages::STORAGE, 64 << 10),
             };
-            device.create_buffer(&wgpu::BufferDescriptor {
+            let buffer = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("dcirnet/compile"),
                 size: bytes,
                 usage: usage | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
-            })
+            });
+            if kind == BindingKind::Uniform {
+                queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&uniform));
+            }
+            Resource::Buffer(buffer)
         })
         .collect();
-    for (&(_, kind), b) in signature.iter().zip(&buffers) {
-        if kind == BindingKind::Uniform {
-            queue.write_buffer(b, 0, bytemuck::cast_slice(&uniform));
-        }
-    }
     let entries: Vec<wgpu::BindGroupEntry> = signature
         .iter()
-        .zip(&buffers)
-        .map(|(&(binding, _), b)| wgpu::BindGroupEntry {
+        .zip(&resources)
+        .map(|(&(binding, _), r)| wgpu::BindGroupEntry {
             binding,
-            resource: b.as_entire_binding(),
+            resource: match r {
+                Resource::Buffer(b) => b.as_entire_binding(),
+                Resource::Texels(v) => wgpu::BindingResource::TextureView(v),
+            },
         })
         .collect();
     let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -101,8 +130,9 @@ pub fn dispatch_once(
         .map_err(|e| e.to_string())
 }
 
-/// Whether `signature` binds only buffers (what [`compile_once`] can dispatch).
-pub fn binds_buffers_only(signature: &[(u32, BindingKind)]) -> bool {
+/// Whether `signature` binds only tensors, in buffers or textures (what [`compile_once`] can
+/// dispatch without the host's textures that `completer::texture_io` binds).
+pub fn compiles_once(signature: &[(u32, BindingKind)]) -> bool {
     signature
         .iter()
         .all(|&(_, k)| !matches!(k, BindingKind::Texture | BindingKind::StorageTextureR32))
@@ -130,10 +160,10 @@ impl GpuContext {
         kernels: &[(KernelKey, BindingSignature)],
         mut progress: impl FnMut(&Compiled),
     ) -> Result<Vec<Compiled>> {
-        if let Some(k) = kernels.iter().find(|(_, s)| !binds_buffers_only(s)) {
+        if let Some(k) = kernels.iter().find(|(_, s)| !compiles_once(s)) {
             return Err(Error::Gpu {
                 action: format!("compiling kernel {} ahead of time", k.0),
-                reason: "it binds a texture".into(),
+                reason: "it binds a host's texture".into(),
             });
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());

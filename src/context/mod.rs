@@ -9,7 +9,7 @@ mod pipelines;
 mod profile;
 
 #[cfg(not(target_arch = "wasm32"))]
-pub use compile::{binds_buffers_only, compile_cost, compile_once, dispatch_once, Compiled};
+pub use compile::{compile_cost, compile_once, compiles_once, dispatch_once, Compiled};
 
 pub use pipelines::{
     build as build_pipeline, pipeline_line, BindingKind, BindingSignature, Pipeline, PipelineCache,

@@ -19,6 +19,32 @@ pub enum BindingKind {
     Texture,
     /// An R32Float storage texture the kernel writes (`texture_storage_2d<r32float, write>`).
     StorageTextureR32,
+    /// A tensor held in a texture ([`Layout::Texture`](crate::graph::Layout::Texture)) that the
+    /// kernel loads from (`texture_2d_array<f32>`, not filtered).
+    TextureArray,
+    /// A tensor held in a texture that the kernel writes
+    /// (`texture_storage_2d_array<rgba32float, write>`).
+    StorageTextureArray,
+}
+
+impl BindingKind {
+    /// Whether a kernel writes what it binds this way.
+    pub fn writes(self) -> bool {
+        matches!(self, BindingKind::Write | BindingKind::StorageTextureArray)
+    }
+
+    /// Whether a kernel reads a tensor it binds this way.
+    pub fn reads(self) -> bool {
+        matches!(self, BindingKind::Read | BindingKind::TextureArray)
+    }
+
+    /// Whether this binds a tensor's texture rather than its buffer.
+    pub fn is_tensor_texture(self) -> bool {
+        matches!(
+            self,
+            BindingKind::TextureArray | BindingKind::StorageTextureArray
+        )
+    }
 }
 
 /// The bindings of a kernel: `(@binding number in group 0, use)`, in binding order. Numbers may
@@ -147,6 +173,16 @@ pub fn build(
                     access: wgpu::StorageTextureAccess::WriteOnly,
                     format: wgpu::TextureFormat::R32Float,
                     view_dimension: wgpu::TextureViewDimension::D2,
+                },
+                BindingKind::TextureArray => wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2Array,
+                    multisampled: false,
+                },
+                BindingKind::StorageTextureArray => wgpu::BindingType::StorageTexture {
+                    access: wgpu::StorageTextureAccess::WriteOnly,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    view_dimension: wgpu::TextureViewDimension::D2Array,
                 },
             },
             count: None,

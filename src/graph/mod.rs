@@ -19,7 +19,7 @@ pub use prepared::{check_limits, PreparedGraph};
 pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
 pub use warm_up::{WarmUpEvent, WarmUpStep};
 
-use crate::context::{BindingKind, KernelProfile};
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::shader::KernelKey;
 use std::sync::Arc;
@@ -249,6 +249,13 @@ impl Graph {
     /// their parameters.
     pub fn reshape(&mut self, t: TensorId, shape: &[usize], layout: Layout) -> Result<()> {
         let info = &mut self.tensors[t.0];
+        if info.in_texture() || layout == Layout::Texture {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: "a tensor held in a texture cannot be viewed with another shape or layout"
+                    .into(),
+            });
+        }
         if shape.iter().product::<usize>() != info.len() {
             return Err(Error::Tensor {
                 name: info.name.clone(),
@@ -331,9 +338,47 @@ impl Graph {
                 reason: "is read back, so it must be f32".into(),
             });
         }
+        for t in self.tensors.iter().filter(|t| t.in_texture()) {
+            let ok = matches!(t.shape[..], [_, _, c] if c % 4 == 0)
+                && matches!(t.kind, TensorKind::Intermediate);
+            if !ok {
+                return Err(Error::Tensor {
+                    name: t.name.clone(),
+                    reason: format!(
+                        "is held in a texture, which takes an intermediate [H, W, C] with C a multiple of 4, not {:?}",
+                        t.shape
+                    ),
+                });
+            }
+        }
         let mut producer: Vec<Option<usize>> = vec![None; self.tensors.len()];
         for node in &self.nodes {
             for d in &node.dispatches {
+                if let Some(b) = d
+                    .bindings
+                    .iter()
+                    .find(|b| b.kind.is_tensor_texture() != self.tensors[b.tensor.0].in_texture())
+                {
+                    let t = &self.tensors[b.tensor.0];
+                    return Err(Error::Tensor {
+                        name: t.name.clone(),
+                        reason: format!(
+                            "is held in {}, but '{}' binds it to {} as {}",
+                            if t.in_texture() {
+                                "a texture"
+                            } else {
+                                "a buffer"
+                            },
+                            node.label,
+                            d.kernel,
+                            if b.kind.is_tensor_texture() {
+                                "a texture"
+                            } else {
+                                "a buffer"
+                            },
+                        ),
+                    });
+                }
                 let f16 = d.kernel.defines.contains(KernelKey::F16);
                 if let Some(b) = d
                     .bindings
@@ -352,7 +397,7 @@ impl Graph {
         }
         for (i, node) in self.nodes.iter().enumerate() {
             for b in node.dispatches.iter().flat_map(|d| &d.bindings) {
-                if b.kind == BindingKind::Write {
+                if b.kind.writes() {
                     match producer[b.tensor.0] {
                         Some(p) if p != i => {
                             return Err(Error::Tensor {
@@ -385,7 +430,7 @@ impl Graph {
         for (i, node) in self.nodes.iter().enumerate() {
             let mut seen = Vec::new();
             for b in node.dispatches.iter().flat_map(|d| &d.bindings) {
-                if b.kind != BindingKind::Read {
+                if !b.kind.reads() {
                     continue;
                 }
                 let info = &self.tensors[b.tensor.0];

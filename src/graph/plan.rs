@@ -1,7 +1,6 @@
 //! The static memory plan: intermediate tensors share buffers when their lifetimes do not overlap.
 
 use super::{Graph, TensorKind};
-use crate::context::BindingKind;
 
 /// Where each planned tensor lives: `slot_of[t]` is the shared buffer of intermediate tensor `t`.
 #[derive(Clone, Debug)]
@@ -25,6 +24,8 @@ pub struct MemoryReport {
     pub io: u64,
     /// Weights.
     pub weights: u64,
+    /// Texture-held intermediates ([`Layout::Texture`](super::Layout::Texture)), one texture each.
+    pub textures: u64,
     /// Number of shared slots.
     pub slots: usize,
 }
@@ -32,7 +33,7 @@ pub struct MemoryReport {
 impl MemoryReport {
     /// Total device memory of the graph's tensors.
     pub fn total(&self) -> u64 {
-        self.intermediate_peak + self.io + self.weights
+        self.intermediate_peak + self.io + self.weights + self.textures
     }
 }
 
@@ -49,8 +50,11 @@ impl MemoryPlan {
     /// slot, else opens a new one. A node's outputs never share a slot with its inputs.
     pub fn new(graph: &Graph, order: &[usize]) -> Self {
         let tensors = graph.tensors();
-        let planned =
-            |t: usize| matches!(tensors[t].kind, TensorKind::Intermediate) && !tensors[t].is_output;
+        let planned = |t: usize| {
+            matches!(tensors[t].kind, TensorKind::Intermediate)
+                && !tensors[t].is_output
+                && !tensors[t].in_texture()
+        };
         let mut first = vec![usize::MAX; tensors.len()];
         let mut last = vec![0usize; tensors.len()];
         for (pos, &ni) in order.iter().enumerate() {
@@ -60,7 +64,7 @@ impl MemoryPlan {
                 .flat_map(|d| &d.bindings)
             {
                 let t = b.tensor.0;
-                if b.kind == BindingKind::Write && first[t] == usize::MAX {
+                if b.kind.writes() && first[t] == usize::MAX {
                     first[t] = pos;
                 }
                 last[t] = last[t].max(pos);
@@ -73,6 +77,7 @@ impl MemoryPlan {
         let mut report = MemoryReport::default();
         for (t, info) in tensors.iter().enumerate() {
             match info.kind {
+                _ if info.in_texture() => report.textures += info.bytes(),
                 TensorKind::Weight(_) => report.weights += padded(info.bytes()),
                 TensorKind::Input => report.io += padded(info.bytes()),
                 TensorKind::Intermediate if info.is_output => report.io += padded(info.bytes()),
@@ -94,9 +99,7 @@ impl MemoryPlan {
                 .dispatches
                 .iter()
                 .flat_map(|d| &d.bindings)
-                .filter(|b| {
-                    b.kind == BindingKind::Write && planned(b.tensor.0) && first[b.tensor.0] == pos
-                })
+                .filter(|b| b.kind.writes() && planned(b.tensor.0) && first[b.tensor.0] == pos)
                 .map(|b| b.tensor.0)
                 .collect();
             written.dedup();

@@ -42,11 +42,18 @@ pub struct NodeReport {
     pub dispatches: std::ops::Range<usize>,
 }
 
+/// The texture of a tensor held in one ([`Layout::Texture`](super::Layout::Texture)).
+struct TensorTexture {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+}
+
 /// A graph ready to be encoded and run.
 pub struct PreparedGraph {
     tensors: Vec<TensorInfo>,
     buffers: Vec<wgpu::Buffer>,
     locations: Vec<Option<Location>>,
+    textures: Vec<Option<TensorTexture>>,
     dispatches: Vec<PreparedDispatch>,
     nodes: Vec<NodeReport>,
     memory: MemoryReport,
@@ -85,6 +92,22 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
                 reason: format!("has an empty shape {:?}", t.shape),
             });
         }
+        if t.in_texture() {
+            let (side, layers) = texture_extent(t);
+            let max_side = limits.max_texture_dimension_2d as usize;
+            let max_layers = limits.max_texture_array_layers as usize;
+            if side > max_side || layers > max_layers {
+                return Err(Error::Tensor {
+                    name: t.name.clone(),
+                    reason: format!(
+                        "{:?} takes a texture of {} × {} texels and {layers} layers, over the device's \
+                         max_texture_dimension_2d {max_side} or max_texture_array_layers {max_layers}",
+                        t.shape, t.shape[1], t.shape[0]
+                    ),
+                });
+            }
+            continue;
+        }
         if bytes > max_binding {
             return Err(Error::TensorTooLarge {
                 name: t.name.clone(),
@@ -112,6 +135,54 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The larger side and the layers of the texture of a tensor held in one (`[H, W, C]`).
+fn texture_extent(t: &TensorInfo) -> (usize, usize) {
+    (t.shape[0].max(t.shape[1]), t.shape[2] / 4)
+}
+
+/// The texture of each tensor held in one: W × H texels, C/4 layers of rgba32float.
+fn allocate_textures(
+    device: &wgpu::Device,
+    tensors: &[TensorInfo],
+    label: &str,
+) -> Vec<Option<TensorTexture>> {
+    tensors
+        .iter()
+        .map(|info| {
+            info.in_texture().then(|| {
+                let texture = device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(&format!("{label}/{}", info.name)),
+                    size: wgpu::Extent3d {
+                        width: info.shape[1] as u32,
+                        height: info.shape[0] as u32,
+                        depth_or_array_layers: (info.shape[2] / 4) as u32,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING
+                        | wgpu::TextureUsages::STORAGE_BINDING
+                        | wgpu::TextureUsages::COPY_SRC
+                        | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                });
+                let view = texture.create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2Array),
+                    ..Default::default()
+                });
+                TensorTexture { texture, view }
+            })
+        })
+        .collect()
+}
+
+/// Bytes per row of a texture tensor's read-back copy: W texels of 16 bytes, rounded up to
+/// the copy alignment.
+fn texel_row_bytes(w: usize) -> u64 {
+    align_up(w as u64 * 16, wgpu::COPY_BYTES_PER_ROW_ALIGNMENT as u64)
 }
 
 /// Each distinct kernel of `graph` against the per-kernel `limits` ([`KernelKey::resources`]).
@@ -171,6 +242,7 @@ fn allocate_tensors(
     for (t, info) in tensors.iter().enumerate() {
         let size = padded(info.bytes());
         match &info.kind {
+            _ if info.in_texture() => {}
             TensorKind::Intermediate if !info.is_output => {
                 let slot = plan.slot_of[t].expect("planned");
                 locations[t] = Some(Location {
@@ -324,6 +396,7 @@ fn bind_dispatches(
     params: &ParamBuffer,
     buffers: &[wgpu::Buffer],
     locations: &[Option<Location>],
+    textures: &[Option<TensorTexture>],
 ) -> Result<BoundDispatches> {
     let device = ctx.device();
     let mut dispatches = Vec::new();
@@ -346,14 +419,20 @@ fn bind_dispatches(
                 }),
             }];
             for b in &d.bindings {
-                let loc = locations[b.tensor.0].expect("every tensor has a location");
+                let resource = match &textures[b.tensor.0] {
+                    Some(t) => wgpu::BindingResource::TextureView(&t.view),
+                    None => {
+                        let loc = locations[b.tensor.0].expect("every tensor has a location");
+                        wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: &buffers[loc.buffer],
+                            offset: loc.offset,
+                            size: NonZeroU64::new(loc.size),
+                        })
+                    }
+                };
                 entries.push(wgpu::BindGroupEntry {
                     binding: b.slot,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &buffers[loc.buffer],
-                        offset: loc.offset,
-                        size: NonZeroU64::new(loc.size),
-                    }),
+                    resource,
                 });
             }
             let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -413,7 +492,8 @@ impl PreparedGraph {
             .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))
             .collect();
         let params = upload_params(device, queue, &limits, &all, label)?;
-        let bound = bind_dispatches(ctx, graph, &order, &params, &buffers, &locations)?;
+        let textures = allocate_textures(device, tensors, label);
+        let bound = bind_dispatches(ctx, graph, &order, &params, &buffers, &locations, &textures)?;
         buffers.push(params.buffer);
         if let Some(e) = oom.pop().await {
             return Err(gpu_err("allocating the graph's buffers")(e));
@@ -425,6 +505,7 @@ impl PreparedGraph {
             tensors: tensors.to_vec(),
             buffers,
             locations,
+            textures,
             dispatches: bound.dispatches,
             nodes: bound.nodes,
             memory: plan.report,
@@ -464,6 +545,12 @@ impl PreparedGraph {
             reason: "is not in this graph".into(),
         })?;
         match info.kind {
+            _ if info.in_texture() => {
+                return Err(Error::Tensor {
+                    name: info.name.clone(),
+                    reason: format!("cannot be {what} as a buffer: it is held in a texture"),
+                })
+            }
             TensorKind::Input => {}
             TensorKind::Intermediate if info.is_output => {}
             _ => {
@@ -582,7 +669,20 @@ impl PreparedGraph {
     /// (tests poison them with NaN so that an element a kernel forgets to write cannot pass).
     pub fn poison(&self, queue: &wgpu::Queue, value: f32) {
         for (t, info) in self.tensors.iter().enumerate() {
-            if matches!(info.kind, TensorKind::Intermediate) {
+            if let Some(tex) = &self.textures[t] {
+                let size = tex.texture.size();
+                let texels = (size.width * size.height * size.depth_or_array_layers) as usize;
+                queue.write_texture(
+                    tex.texture.as_image_copy(),
+                    bytemuck::cast_slice(&vec![value; texels * 4]),
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(size.width * 16),
+                        rows_per_image: Some(size.height),
+                    },
+                    size,
+                );
+            } else if matches!(info.kind, TensorKind::Intermediate) {
                 let loc = self.locations[t].expect("located");
                 let words = (loc.size / 4) as usize;
                 let word = match info.dtype {
@@ -645,6 +745,37 @@ impl PreparedGraph {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut staging = Vec::with_capacity(outputs.len());
         for &t in outputs {
+            let info = self.tensors.get(t.0);
+            if let (Some(info), Some(Some(tex))) = (info, self.textures.get(t.0)) {
+                if !info.is_output {
+                    return Err(Error::Tensor {
+                        name: info.name.clone(),
+                        reason: "cannot be read back: it is not marked as an output".into(),
+                    });
+                }
+                let size = tex.texture.size();
+                let row = texel_row_bytes(size.width as usize);
+                let buf = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("dcirnet/readback"),
+                    size: row * (size.height * size.depth_or_array_layers) as u64,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                encoder.copy_texture_to_buffer(
+                    tex.texture.as_image_copy(),
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &buf,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: 0,
+                            bytes_per_row: Some(row as u32),
+                            rows_per_image: Some(size.height),
+                        },
+                    },
+                    size,
+                );
+                staging.push((buf, Staged::Texels(t)));
+                continue;
+            }
             let loc = self.dedicated(t, "read back")?;
             let bytes = self.tensors[t.0].bytes();
             let buf = device.create_buffer(&wgpu::BufferDescriptor {
@@ -660,7 +791,7 @@ impl PreparedGraph {
                 0,
                 padded(bytes),
             );
-            staging.push((buf, bytes));
+            staging.push((buf, Staged::Buffer(bytes)));
         }
         ctx.queue().submit([encoder.finish()]);
         let mapped: Vec<_> = staging
@@ -689,14 +820,45 @@ impl PreparedGraph {
         }
         staging
             .iter()
-            .map(|(buf, bytes)| {
+            .map(|(buf, staged)| {
                 let view = buf.slice(..).get_mapped_range().map_err(|e| Error::Gpu {
                     action: "mapping a read-back buffer".into(),
                     reason: e.to_string(),
                 })?;
-                let out = bytemuck::cast_slice::<u8, f32>(&view[..*bytes as usize]).to_vec();
-                Ok(out)
+                Ok(match *staged {
+                    Staged::Buffer(bytes) => {
+                        bytemuck::cast_slice::<u8, f32>(&view[..bytes as usize]).to_vec()
+                    }
+                    Staged::Texels(t) => {
+                        texels_to_hwc(&self.tensors[t.0].shape, bytemuck::cast_slice(&view))
+                    }
+                })
             })
             .collect()
     }
+}
+
+/// What a read-back buffer holds.
+enum Staged {
+    /// The first `bytes` of a tensor's buffer.
+    Buffer(u64),
+    /// The layers of a texture-held tensor, rows padded to [`texel_row_bytes`].
+    Texels(TensorId),
+}
+
+/// A texture-held tensor `[H, W, C]` from its read-back copy (layer-major, padded rows) into
+/// channels-last order.
+fn texels_to_hwc(shape: &[usize], copy: &[f32]) -> Vec<f32> {
+    let (h, w, c) = (shape[0], shape[1], shape[2]);
+    let row = texel_row_bytes(w) as usize / 4;
+    let mut out = vec![0.0; h * w * c];
+    for layer in 0..c / 4 {
+        for y in 0..h {
+            let src = &copy[(layer * h + y) * row..][..w * 4];
+            for (x, texel) in src.chunks_exact(4).enumerate() {
+                out[(y * w + x) * c + 4 * layer..][..4].copy_from_slice(texel);
+            }
+        }
+    }
+    out
 }

@@ -36,8 +36,8 @@ impl DType {
     }
 }
 
-/// How the elements of a tensor are laid out. Every layout is dense and row-major over its shape;
-/// the variant says what the axes mean.
+/// How the elements of a tensor are laid out. Every layout but [`Layout::Texture`] is a buffer,
+/// dense and row-major over its shape; the variant says what the axes mean.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Layout {
     /// A matrix or plain array: `[rows, cols]` or any shape.
@@ -46,6 +46,12 @@ pub enum Layout {
     Hwc,
     /// A weight re-laid out for the kernel that reads it (e.g. `[K, N]` for GEMM).
     Packed,
+    /// A feature map `[H, W, C]`, C a multiple of 4, held in an rgba32float 2-D array texture of
+    /// W × H texels and C/4 layers, channels `4l..4l + 4` in layer `l`. Kernels bind it as a
+    /// texture or a storage texture, never as a buffer: on CPU adapters a texel fetch at an
+    /// address that differs between invocations costs half a buffer read
+    /// (notes/thin-layers.md). Intermediates only, never in the memory plan's shared slots.
+    Texture,
 }
 
 /// What a tensor is for; decides where its memory comes from.
@@ -88,5 +94,9 @@ impl TensorInfo {
     /// Size in bytes.
     pub fn bytes(&self) -> u64 {
         (self.len() * self.dtype.size()) as u64
+    }
+    /// Whether the tensor lives in a texture ([`Layout::Texture`]).
+    pub fn in_texture(&self) -> bool {
+        self.layout == Layout::Texture
     }
 }

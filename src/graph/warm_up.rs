@@ -13,7 +13,7 @@
 use super::PreparedGraph;
 use crate::context::GpuContext;
 #[cfg(not(target_arch = "wasm32"))]
-use crate::context::{binds_buffers_only, compile_cost, compile_once};
+use crate::context::{compile_cost, compile_once, compiles_once};
 use crate::error::Result;
 #[cfg(not(target_arch = "wasm32"))]
 use std::sync::mpsc;
@@ -163,7 +163,7 @@ impl PreparedGraph {
     }
 
     /// Splits `firsts` into this device's share and a helper's, costliest first ([`compile_cost`])
-    /// onto the less loaded one. Kernels with texture bindings stay here.
+    /// onto the less loaded one. Kernels that bind a host's textures stay here.
     #[cfg(not(target_arch = "wasm32"))]
     fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
         let cost = |i: usize| {
@@ -177,7 +177,7 @@ impl PreparedGraph {
         let (mut mine_cost, mut theirs_cost) = (0, 0);
         for (c, i) in by_cost {
             let (sig, _) = self.dispatch_interface(i);
-            if binds_buffers_only(sig) && theirs_cost < mine_cost {
+            if compiles_once(sig) && theirs_cost < mine_cost {
                 theirs.push(i);
                 theirs_cost += c;
             } else {

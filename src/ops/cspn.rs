@@ -11,14 +11,22 @@ use bytemuck::{Pod, Zeroable};
 /// The ε of the l1 normalisation: `a / (Σ|a| + 1e-6)`.
 pub const AFFINITY_EPS: f32 = 1e-6;
 
-/// The packed local kernels of the kernel sizes `ks`: per pixel `K_0 ‖ K_1 ‖ K_2` (each k²
-/// taps, tap `(dy + r)·k + dx + r`), zero-padded to a multiple of 4 channels.
+/// The packed local kernels of the kernel sizes `ks`, held in a texture (`Layout::Texture`):
+/// per pixel `K_0 ‖ K_1 ‖ K_2`, each k² taps (tap `(dy + r)·k + dx + r`) zero-padded to a whole
+/// texel of four, so that each kernel starts a layer of its own ([`Kernels::offset`]).
 #[derive(Clone, Copy, Debug)]
 pub struct Kernels {
-    /// `[H, W, 4·ceil(Σk²/4)]`.
+    /// `[H, W, Σ 4·ceil(k²/4)]`.
     pub tensor: TensorId,
     /// The kernel sizes, in packing order.
     pub ks: [usize; 3],
+}
+
+impl Kernels {
+    /// The first channel of kernel `j` (`j` = 3: the channel count).
+    pub fn offset(ks: [usize; 3], j: usize) -> usize {
+        ks[..j].iter().map(|k| (k * k).div_ceil(4) * 4).sum()
+    }
 }
 
 /// The uniform block of `shaders/affinity.wgsl` (`Params`).
@@ -33,14 +41,12 @@ pub struct AffinityParams {
     pub x_stride: u32,
     /// The head's first channel.
     pub x_off: u32,
-    /// Pixel stride of the packed kernels, in floats.
-    pub y_stride: u32,
-    /// The kernel's first channel in the packed kernels.
-    pub y_off: u32,
-    /// Zero channels written after the kernel.
-    pub y_pad: u32,
+    /// The map's width.
+    pub w: u32,
+    /// The kernel's first layer in the packed kernels ([`Kernels::offset`] / 4).
+    pub layer0: u32,
     /// Keeps the block a multiple of 16 bytes.
-    pub _pad: u32,
+    pub _pad: [u32; 2],
 }
 
 /// The bindings of `shaders/affinity.wgsl`.
@@ -49,7 +55,7 @@ pub mod affinity_slot {
     /// The head's raw weights.
     pub const A: Slot = Slot::read(1);
     /// The packed kernels.
-    pub const KERN: Slot = Slot::write(5);
+    pub const KERN: Slot = Slot::write_texels(5);
 }
 
 /// The uniform block of `shaders/propagate.wgsl` (`Params`).
@@ -74,7 +80,7 @@ pub mod propagate_slot {
     /// The states before the step.
     pub const STATE: Slot = Slot::read(1);
     /// The packed kernels.
-    pub const KERN: Slot = Slot::read(2);
+    pub const KERN: Slot = Slot::read_texels(2);
     /// The confidence φ.
     pub const PHI: Slot = Slot::read(3);
     /// The raw depth, re-embedded every step.
@@ -105,16 +111,15 @@ pub const PROPAGATE_TILE: usize = 16;
 fn propagate_key(profile: KernelProfile, ks: [usize; 3], init: bool) -> KernelKey {
     let r = ks.map(|k| k / 2);
     let rm = *r.iter().max().expect("three kernels");
-    let sq = ks.map(|k| k * k);
     let mut d = Defines::new();
     d.set("R0", r[0] as u32)
         .set("R1", r[1] as u32)
         .set("R2", r[2] as u32)
         .set("RM", rm as u32)
         .set("KW", (2 * rm + 1) as u32)
-        .set("KOFF1", sq[0] as u32)
-        .set("KOFF2", (sq[0] + sq[1]) as u32)
-        .set("KQ", (sq.iter().sum::<usize>()).div_ceil(4) as u32);
+        .set("KOFF1", Kernels::offset(ks, 1) as u32)
+        .set("KOFF2", Kernels::offset(ks, 2) as u32)
+        .set("KQ", (Kernels::offset(ks, 3) / 4) as u32);
     if init {
         d.flag("INIT");
     } else {
@@ -209,14 +214,11 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
     }
     let (h, w) = hw.expect("three heads");
     let taps: usize = ks.iter().map(|k| k * k).sum();
-    let stride = taps.div_ceil(4) * 4;
-    let out = g.tensor(label, &[h, w, stride], Layout::Hwc);
+    let out = g.tensor(label, &[h, w, Kernels::offset(ks, 3)], Layout::Texture);
     let n = h * w;
-    let mut off = 0;
     let mut ds = Vec::new();
     for (j, hd) in heads.iter().enumerate() {
         let c = g.shape(hd.tensor)[2];
-        let pad = if j == 2 { stride - taps } else { 0 };
         ds.push(
             Dispatch::new(affinity_key(), grid(groups(n, 256)))
                 .params(&AffinityParams {
@@ -224,15 +226,13 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
                     n: hd.count as u32,
                     x_stride: c as u32,
                     x_off: hd.offset as u32,
-                    y_stride: stride as u32,
-                    y_off: off as u32,
-                    y_pad: pad as u32,
-                    _pad: 0,
+                    w: w as u32,
+                    layer0: (Kernels::offset(ks, j) / 4) as u32,
+                    _pad: [0; 2],
                 })
                 .bind(affinity_slot::A, hd.tensor)
                 .bind(affinity_slot::KERN, out),
         );
-        off += ks[j] * ks[j];
     }
     g.push(label, ds, (4 * n * taps) as u64);
     Ok(Kernels { tensor: out, ks })
@@ -269,7 +269,7 @@ pub fn propagate(
         )));
     };
     let taps: usize = ks.iter().map(|k| k * k).sum();
-    if kc != taps.div_ceil(4) * 4 || steps == 0 {
+    if kc != Kernels::offset(ks, 3) || steps == 0 {
         return Err(Error::Shape(format!(
             "{label}: {kc} kernel channels for sizes {ks:?}, {steps} steps"
         )));

@@ -48,6 +48,21 @@ impl Slot {
             kind: BindingKind::StorageTextureR32,
         }
     }
+    /// A texture-held tensor the kernel loads from (`texture_2d_array<f32>`).
+    pub const fn read_texels(binding: u32) -> Slot {
+        Slot {
+            binding,
+            kind: BindingKind::TextureArray,
+        }
+    }
+    /// A texture-held tensor the kernel writes
+    /// (`texture_storage_2d_array<rgba32float, write>`).
+    pub const fn write_texels(binding: u32) -> Slot {
+        Slot {
+            binding,
+            kind: BindingKind::StorageTextureArray,
+        }
+    }
 }
 
 /// What a kernel variant binds: its uniform block's size and its binding signature.
@@ -125,6 +140,24 @@ pub(super) fn reflect(module: &naga::Module) -> Result<KernelInterface, String> 
                     access,
                 } if *access == naga::StorageAccess::STORE => BindingKind::StorageTextureR32,
                 other => return Err(format!("'{name}': unsupported image {other:?}")),
+            },
+            (
+                naga::AddressSpace::Handle,
+                naga::TypeInner::Image {
+                    dim: naga::ImageDimension::D2,
+                    arrayed: true,
+                    class,
+                },
+            ) => match class {
+                naga::ImageClass::Sampled {
+                    kind: naga::ScalarKind::Float,
+                    multi: false,
+                } => BindingKind::TextureArray,
+                naga::ImageClass::Storage {
+                    format: naga::StorageFormat::Rgba32Float,
+                    access,
+                } if *access == naga::StorageAccess::STORE => BindingKind::StorageTextureArray,
+                other => return Err(format!("'{name}': unsupported image array {other:?}")),
             },
             (space, _) => return Err(format!("'{name}': unsupported binding in {space:?}")),
         };

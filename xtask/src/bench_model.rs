@@ -290,10 +290,11 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 r.build_s, r.first_s, r.warm_median_s, r.warm_min_s, r.pipelines);
             let m = &r.memory;
             println!(
-                "  memory: intermediates {:.1} MB with reuse ({} slots) vs {:.1} MB one buffer each; io {:.1} MB; weights {:.1} MB; total {:.1} MB",
+                "  memory: intermediates {:.1} MB with reuse ({} slots) vs {:.1} MB one buffer each; textures {:.1} MB; io {:.1} MB; weights {:.1} MB; total {:.1} MB",
                 m.intermediate_peak as f64 / 1e6,
                 m.slots,
                 m.intermediate_no_reuse as f64 / 1e6,
+                m.textures as f64 / 1e6,
                 m.io as f64 / 1e6,
                 m.weights as f64 / 1e6,
                 m.total() as f64 / 1e6
