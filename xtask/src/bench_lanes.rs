@@ -59,15 +59,30 @@ fn source(tm: usize, tn: usize) -> String {
             s += &format!("    var acc{i}_{j} = 0.0;\n");
         }
     }
-    s += "    for (var kk = 0u; kk < kq; kk++) {\n";
-    s += "        let k0 = kk * 4u;\n";
+    s += &k_loop(
+        (tm, tn),
+        |r, j| format!("b[(kk * 4u + {r}u) * p.n + cc{j}]"),
+        |i| format!("a[ra{i} + kk]"),
+    );
+    s += &stores(tm, tn);
+    s
+}
+
+/// The K loop over quads of k: per quad, B's value `b(r, j)` for k row r and column group j,
+/// then each row's vec4 `a(i)` of A, accumulated into `acc{i}_{j}`.
+fn k_loop(
+    (tm, tn): (usize, usize),
+    b: impl Fn(usize, usize) -> String,
+    a: impl Fn(usize) -> String,
+) -> String {
+    let mut s = String::from("    for (var kk = 0u; kk < kq; kk++) {\n");
     for r in 0..4 {
         for j in 0..tn {
-            s += &format!("        let b{r}_{j} = b[(k0 + {r}u) * p.n + cc{j}];\n");
+            s += &format!("        let b{r}_{j} = {};\n", b(r, j));
         }
     }
     for i in 0..tm {
-        s += &format!("        let a{i} = a[ra{i} + kk];\n");
+        s += &format!("        let a{i} = {};\n", a(i));
         for j in 0..tn {
             s += &format!(
                 "        acc{i}_{j} += a{i}.x * b0_{j} + a{i}.y * b1_{j} + a{i}.z * b2_{j} + a{i}.w * b3_{j};\n"
@@ -75,7 +90,6 @@ fn source(tm: usize, tn: usize) -> String {
         }
     }
     s += "    }\n";
-    s += &stores(tm, tn);
     s
 }
 
@@ -179,21 +193,11 @@ fn source_texture_a(tm: usize, tnq: usize) -> String {
             s += &format!("    var acc{i}_{j} = vec4<f32>(0.0);\n");
         }
     }
-    s += "    for (var kk = 0u; kk < kq; kk++) {\n";
-    for r in 0..4 {
-        for j in 0..tnq {
-            s += &format!("        let b{r}_{j} = b[(kk * 4u + {r}u) * nq + cb + {j}u];\n");
-        }
-    }
-    for i in 0..tm {
-        s += &format!("        let a{i} = textureLoad(ta, vec2<i32>(i32(kk), r{i}), 0);\n");
-        for j in 0..tnq {
-            s += &format!(
-                "        acc{i}_{j} += a{i}.x * b0_{j} + a{i}.y * b1_{j} + a{i}.z * b2_{j} + a{i}.w * b3_{j};\n"
-            );
-        }
-    }
-    s += "    }\n";
+    s += &k_loop(
+        (tm, tnq),
+        |r, j| format!("b[(kk * 4u + {r}u) * nq + cb + {j}u]"),
+        |i| format!("textureLoad(ta, vec2<i32>(i32(kk), r{i}), 0)"),
+    );
     for i in 0..tm {
         for j in 0..tnq {
             s += &format!(
@@ -258,28 +262,7 @@ fn time_block(
         wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
     );
     let texture = |label: &str, data: &[f32], width: usize, height: usize| {
-        use wgpu::util::TextureDataOrder;
-        device
-            .create_texture_with_data(
-                ctx.queue(),
-                &wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d {
-                        width: width as u32,
-                        height: height as u32,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba32Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                    view_formats: &[],
-                },
-                TextureDataOrder::LayerMajor,
-                bytemuck::cast_slice(data),
-            )
-            .create_view(&Default::default())
+        rgba32f_texture(ctx, label, data, [width, height, 1]).create_view(&Default::default())
     };
     let (ta, tb);
     let (ra, rb) = if kind == Kind::TextureA {
@@ -325,34 +308,86 @@ fn time_block(
         Kind::TextureA => ((n / 4).div_ceil(tn) as u32, m.div_ceil(8 * tm) as u32),
         _ => (n.div_ceil(8 * tn) as u32, m.div_ceil(tm) as u32),
     };
-    let run = |reps: usize| -> Result<f64, String> {
-        let mut enc = device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&pipeline);
-            pass.set_bind_group(0, &bind, &[]);
-            for _ in 0..reps {
-                pass.dispatch_workgroups(groups.0, groups.1, 1);
-            }
-        }
-        let t = Instant::now();
-        ctx.queue().submit([enc.finish()]);
-        ctx.wait_idle().map_err(|e| e.to_string())?;
-        Ok(t.elapsed().as_secs_f64())
-    };
+    let groups = [groups.0, groups.1, 1];
+    let run = |reps| time_dispatches(ctx, &pipeline, &bind, groups, reps);
     let first = run(1)?;
     let once = run(1)?;
     let reps = ((min.as_secs_f64() / once.max(1e-6)) as usize).clamp(1, 200);
     let per = run(reps)? / reps as f64;
     // Check against a CPU sgemm.
-    let read = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("read"),
-        size: (m * n * 4) as u64,
+    let got = read_floats(ctx, &cb, m * n)?;
+    let mut want = vec![0.0f32; m * n];
+    crate::bench_gemm::sgemm((m, k, n), &a, &b, &mut want);
+    Ok((first, per, dcirnet::cpu::max_rel_error(&got, &want)))
+}
+
+/// A sampled rgba32float 2-D texture of `width × height × layers` texels filled with `data`
+/// (layer-major, rows in order).
+pub(crate) fn rgba32f_texture(
+    ctx: &GpuContext,
+    label: &str,
+    data: &[f32],
+    [width, height, layers]: [usize; 3],
+) -> wgpu::Texture {
+    ctx.device().create_texture_with_data(
+        ctx.queue(),
+        &wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d {
+                width: width as u32,
+                height: height as u32,
+                depth_or_array_layers: layers as u32,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(data),
+    )
+}
+
+/// Seconds to run `reps` dispatches of `pipeline` with `bind` on `groups` workgroups in one
+/// pass, from submit to idle.
+pub(crate) fn time_dispatches(
+    ctx: &GpuContext,
+    pipeline: &wgpu::ComputePipeline,
+    bind: &wgpu::BindGroup,
+    groups: [u32; 3],
+    reps: usize,
+) -> Result<f64, String> {
+    let mut enc = ctx.device().create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, bind, &[]);
+        for _ in 0..reps {
+            pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+        }
+    }
+    let t = Instant::now();
+    ctx.queue().submit([enc.finish()]);
+    ctx.wait_idle().map_err(|e| e.to_string())?;
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// The first `floats` f32s of `buffer` (a `COPY_SRC` buffer), copied back to the host.
+pub(crate) fn read_floats(
+    ctx: &GpuContext,
+    buffer: &wgpu::Buffer,
+    floats: usize,
+) -> Result<Vec<f32>, String> {
+    let read = ctx.device().create_buffer(&wgpu::BufferDescriptor {
+        label: Some("xtask/read"),
+        size: (floats * 4) as u64,
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
-    let mut enc = device.create_command_encoder(&Default::default());
-    enc.copy_buffer_to_buffer(&cb, 0, &read, 0, (m * n * 4) as u64);
+    let mut enc = ctx.device().create_command_encoder(&Default::default());
+    enc.copy_buffer_to_buffer(buffer, 0, &read, 0, (floats * 4) as u64);
     ctx.queue().submit([enc.finish()]);
     read.slice(..).map_async(wgpu::MapMode::Read, |_| {});
     ctx.wait_idle().map_err(|e| e.to_string())?;
@@ -360,11 +395,7 @@ fn time_block(
         .slice(..)
         .get_mapped_range()
         .map_err(|e| e.to_string())?;
-    let got: Vec<f32> = bytemuck::cast_slice(&view).to_vec();
-    drop(view);
-    let mut want = vec![0.0f32; m * n];
-    crate::bench_gemm::sgemm((m, k, n), &a, &b, &mut want);
-    Ok((first, per, dcirnet::cpu::max_rel_error(&got, &want)))
+    Ok(bytemuck::cast_slice(&view).to_vec())
 }
 
 pub fn run(args: &[String]) -> Result<(), String> {

@@ -7,7 +7,6 @@
 
 use dcirnet::wgpu;
 use dcirnet::GpuContext;
-use std::time::Instant;
 use wgpu::util::DeviceExt;
 
 fn source(texture: bool, q: usize) -> String {
@@ -84,26 +83,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         bytemuck::cast_slice(&pixel_major),
         wgpu::BufferUsages::STORAGE,
     );
-    let texture = device
-        .create_texture_with_data(
-            ctx.queue(),
-            &wgpu::TextureDescriptor {
-                label: Some("bench-loads"),
-                size: wgpu::Extent3d {
-                    width: w as u32,
-                    height: h as u32,
-                    depth_or_array_layers: q as u32,
-                },
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Rgba32Float,
-                usage: wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            },
-            wgpu::util::TextureDataOrder::LayerMajor,
-            bytemuck::cast_slice(&layer_major),
-        )
+    let texture = crate::bench_lanes::rgba32f_texture(&ctx, "bench-loads", &layer_major, [w, h, q])
         .create_view(&wgpu::TextureViewDescriptor {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
             ..Default::default()
@@ -152,20 +132,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 },
             ],
         });
-        let run = |reps: usize| -> Result<f64, String> {
-            let mut enc = device.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                for _ in 0..reps {
-                    pass.dispatch_workgroups(n.div_ceil(256) as u32, 1, 1);
-                }
-            }
-            let t = Instant::now();
-            ctx.queue().submit([enc.finish()]);
-            ctx.wait_idle().map_err(|e| e.to_string())?;
-            Ok(t.elapsed().as_secs_f64() / reps as f64)
+        let groups = [n.div_ceil(256) as u32, 1, 1];
+        let run = |reps| {
+            crate::bench_lanes::time_dispatches(&ctx, &pipeline, &bind, groups, reps)
+                .map(|s| s / reps as f64)
         };
         let first = run(1)?;
         let best = (0..5).map(|_| run(10)).collect::<Result<Vec<_>, _>>()?;
@@ -177,7 +147,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             best * 1e3,
             best * 1e9 / (n * q) as f64
         );
-        sums.push(read_back(&ctx, &dst, n * 4)?);
+        sums.push(crate::bench_lanes::read_floats(&ctx, &dst, n * 4)?);
     }
     let diff = sums[0]
         .iter()
@@ -186,24 +156,4 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .fold(0.0f32, f32::max);
     println!("largest difference between the two: {diff:e}");
     Ok(())
-}
-
-fn read_back(ctx: &GpuContext, buffer: &wgpu::Buffer, floats: usize) -> Result<Vec<f32>, String> {
-    let device = ctx.device();
-    let read = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("bench-loads/read"),
-        size: (floats * 4) as u64,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut enc = device.create_command_encoder(&Default::default());
-    enc.copy_buffer_to_buffer(buffer, 0, &read, 0, (floats * 4) as u64);
-    ctx.queue().submit([enc.finish()]);
-    read.slice(..).map_async(wgpu::MapMode::Read, |_| {});
-    ctx.wait_idle().map_err(|e| e.to_string())?;
-    let view = read
-        .slice(..)
-        .get_mapped_range()
-        .map_err(|e| e.to_string())?;
-    Ok(bytemuck::cast_slice(&view).to_vec())
 }
