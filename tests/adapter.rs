@@ -53,8 +53,8 @@ fn every_listed_kernel_is_a_variant_of_the_ops() {
 #[test]
 fn the_kernels_the_tests_use_compile_on_the_adapter() {
     let variants = variants_by_line();
-    // The texture ends bind the host's textures, which a one-workgroup compile cannot fake: their own
-    // tests compile them.
+    // The texture ends bind the host's textures, which a one-workgroup compile cannot fake:
+    // their own tests compile them.
     let kernels: Vec<(KernelKey, BindingSignature)> = listed()
         .filter_map(|l| variants.get(l).cloned())
         .filter(|(_, s)| compiles_once(s))

@@ -263,14 +263,20 @@ fn texture_held_tensors_are_checked_where_they_are_made_and_bound() {
         .to_string();
     assert!(err.contains("kernels") && err.contains("texture"), "{err}");
 
-    // Channels must fill whole texels.
-    let mut g = Graph::new(KernelProfile::Cpu);
-    g.tensor("odd_channels", &[4, 4, 3], Layout::Texture);
-    let err = g.topological_order().unwrap_err().to_string();
-    assert!(
-        err.contains("odd_channels") && err.contains("multiple of 4"),
-        "{err}"
-    );
+    // Channels must fill whole texels, and the map must be [H, W, C]: refused when the graph is
+    // ordered and when it is prepared (whose limit check runs first), never a panic.
+    for (name, shape) in [("odd_channels", &[4, 4, 3][..]), ("flat", &[16][..])] {
+        let mut g = Graph::new(KernelProfile::Cpu);
+        g.tensor(name, shape, Layout::Texture);
+        let ordered = g.topological_order().unwrap_err().to_string();
+        let prepared = PreparedGraph::new(c, &g, name)
+            .err()
+            .expect("must fail")
+            .to_string();
+        for err in [ordered, prepared] {
+            assert!(err.contains(name) && err.contains("multiple of 4"), "{err}");
+        }
+    }
 
     // A map wider than the device's largest texture is refused before anything is allocated.
     let side = c.device().limits().max_texture_dimension_2d as usize + 1;

@@ -8,7 +8,7 @@
 //! graph's warm-up ([`PreparedGraph::warm_up`](crate::graph::PreparedGraph::warm_up)) uses the
 //! same one-workgroup dispatch ([`compile_once`]) and cost estimate ([`compile_cost`]).
 
-use super::{build_pipeline, BindingKind, BindingSignature, GpuContext, Pipeline};
+use super::{build_pipeline, tensor_texture, BindingKind, BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
 use crate::shader::KernelKey;
 use std::sync::{mpsc, Mutex};
@@ -68,21 +68,7 @@ pub fn dispatch_once(
         .iter()
         .map(|&(_, kind)| {
             if kind.is_tensor_texture() {
-                let texture = device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some("dcirnet/compile"),
-                    size: wgpu::Extent3d::default(),
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba32Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING
-                        | wgpu::TextureUsages::STORAGE_BINDING,
-                    view_formats: &[],
-                });
-                return Resource::Texels(texture.create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2Array),
-                    ..Default::default()
-                }));
+                return Resource::Texels(tensor_texture(device, "dcirnet/compile", [1, 1, 1]).1);
             }
             let (usage, bytes) = match kind {
                 BindingKind::Uniform => (wgpu::BufferUsages::UNIFORM, 256),

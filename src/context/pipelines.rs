@@ -47,6 +47,38 @@ impl BindingKind {
     }
 }
 
+/// The texture of a texture-held tensor (what [`BindingKind::TextureArray`] and
+/// [`BindingKind::StorageTextureArray`] bind): `[width, height, layers]` rgba32float texels,
+/// readable and writable by kernels and copyable both ways, and its 2-D array view.
+pub fn tensor_texture(
+    device: &wgpu::Device,
+    label: &str,
+    [width, height, layers]: [usize; 3],
+) -> (wgpu::Texture, wgpu::TextureView) {
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: width as u32,
+            height: height as u32,
+            depth_or_array_layers: layers as u32,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::Rgba32Float,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING
+            | wgpu::TextureUsages::STORAGE_BINDING
+            | wgpu::TextureUsages::COPY_SRC
+            | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let view = texture.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    });
+    (texture, view)
+}
+
 /// The bindings of a kernel: `(@binding number in group 0, use)`, in binding order. Numbers may
 /// leave gaps, so that optional bindings keep fixed numbers in the shader.
 pub type BindingSignature = Vec<(u32, BindingKind)>;

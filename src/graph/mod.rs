@@ -338,18 +338,10 @@ impl Graph {
                 reason: "is read back, so it must be f32".into(),
             });
         }
-        for t in self.tensors.iter().filter(|t| t.in_texture()) {
-            let ok = matches!(t.shape[..], [_, _, c] if c % 4 == 0)
-                && matches!(t.kind, TensorKind::Intermediate);
-            if !ok {
-                return Err(Error::Tensor {
-                    name: t.name.clone(),
-                    reason: format!(
-                        "is held in a texture, which takes an intermediate [H, W, C] with C a multiple of 4, not {:?}",
-                        t.shape
-                    ),
-                });
-            }
+        if let Some(t) = self.tensors.iter().find(|t| {
+            t.in_texture() && (t.texels().is_none() || !matches!(t.kind, TensorKind::Intermediate))
+        }) {
+            return Err(texture_shape_error(t));
         }
         let mut producer: Vec<Option<usize>> = vec![None; self.tensors.len()];
         for node in &self.nodes {
@@ -360,22 +352,15 @@ impl Graph {
                     .find(|b| b.kind.is_tensor_texture() != self.tensors[b.tensor.0].in_texture())
                 {
                     let t = &self.tensors[b.tensor.0];
+                    let place = |texture| if texture { "a texture" } else { "a buffer" };
                     return Err(Error::Tensor {
                         name: t.name.clone(),
                         reason: format!(
                             "is held in {}, but '{}' binds it to {} as {}",
-                            if t.in_texture() {
-                                "a texture"
-                            } else {
-                                "a buffer"
-                            },
+                            place(t.in_texture()),
                             node.label,
                             d.kernel,
-                            if b.kind.is_tensor_texture() {
-                                "a texture"
-                            } else {
-                                "a buffer"
-                            },
+                            place(b.kind.is_tensor_texture()),
                         ),
                     });
                 }
@@ -467,5 +452,17 @@ impl Graph {
             return Err(Error::Shape("the graph has a cycle".into()));
         }
         Ok(order)
+    }
+}
+
+/// The error for a texture-held tensor that is not an intermediate `[H, W, C]` with C a multiple
+/// of 4 (checked before anything is allocated, and again when the graph is ordered).
+pub(crate) fn texture_shape_error(t: &TensorInfo) -> Error {
+    Error::Tensor {
+        name: t.name.clone(),
+        reason: format!(
+            "is held in a texture, which takes an intermediate [H, W, C] with C a multiple of 4, not {:?}",
+            t.shape
+        ),
     }
 }

@@ -3,7 +3,7 @@
 
 use super::plan::{padded, MemoryPlan, MemoryReport};
 use super::{DType, Graph, TensorId, TensorInfo, TensorKind};
-use crate::context::{BindingSignature, GpuContext, Pipeline};
+use crate::context::{tensor_texture, BindingSignature, GpuContext, Pipeline};
 use crate::error::{Error, Result};
 use crate::shader::{grants_webgpu_defaults, KernelKey};
 use std::num::NonZeroU64;
@@ -93,16 +93,16 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
             });
         }
         if t.in_texture() {
-            let (side, layers) = texture_extent(t);
+            let [w, h, layers] = t.texels().ok_or_else(|| super::texture_shape_error(t))?;
             let max_side = limits.max_texture_dimension_2d as usize;
             let max_layers = limits.max_texture_array_layers as usize;
-            if side > max_side || layers > max_layers {
+            if w.max(h) > max_side || layers > max_layers {
                 return Err(Error::Tensor {
                     name: t.name.clone(),
                     reason: format!(
-                        "{:?} takes a texture of {} × {} texels and {layers} layers, over the device's \
+                        "{:?} takes a texture of {w} × {h} texels and {layers} layers, over the device's \
                          max_texture_dimension_2d {max_side} or max_texture_array_layers {max_layers}",
-                        t.shape, t.shape[1], t.shape[0]
+                        t.shape
                     ),
                 });
             }
@@ -137,12 +137,7 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
     Ok(())
 }
 
-/// The larger side and the layers of the texture of a tensor held in one (`[H, W, C]`).
-fn texture_extent(t: &TensorInfo) -> (usize, usize) {
-    (t.shape[0].max(t.shape[1]), t.shape[2] / 4)
-}
-
-/// The texture of each tensor held in one: W × H texels, C/4 layers of rgba32float.
+/// The texture of each tensor held in one ([`tensor_texture`]).
 fn allocate_textures(
     device: &wgpu::Device,
     tensors: &[TensorInfo],
@@ -151,28 +146,9 @@ fn allocate_textures(
     tensors
         .iter()
         .map(|info| {
-            info.in_texture().then(|| {
-                let texture = device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some(&format!("{label}/{}", info.name)),
-                    size: wgpu::Extent3d {
-                        width: info.shape[1] as u32,
-                        height: info.shape[0] as u32,
-                        depth_or_array_layers: (info.shape[2] / 4) as u32,
-                    },
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba32Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING
-                        | wgpu::TextureUsages::STORAGE_BINDING
-                        | wgpu::TextureUsages::COPY_SRC
-                        | wgpu::TextureUsages::COPY_DST,
-                    view_formats: &[],
-                });
-                let view = texture.create_view(&wgpu::TextureViewDescriptor {
-                    dimension: Some(wgpu::TextureViewDimension::D2Array),
-                    ..Default::default()
-                });
+            info.texels().map(|extent| {
+                let (texture, view) =
+                    tensor_texture(device, &format!("{label}/{}", info.name), extent);
                 TensorTexture { texture, view }
             })
         })
@@ -745,11 +721,10 @@ impl PreparedGraph {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut staging = Vec::with_capacity(outputs.len());
         for &t in outputs {
-            let info = self.tensors.get(t.0);
-            if let (Some(info), Some(Some(tex))) = (info, self.textures.get(t.0)) {
-                if !info.is_output {
+            if let Some(Some(tex)) = self.textures.get(t.0) {
+                if !self.tensors[t.0].is_output {
                     return Err(Error::Tensor {
-                        name: info.name.clone(),
+                        name: self.tensors[t.0].name.clone(),
                         reason: "cannot be read back: it is not marked as an output".into(),
                     });
                 }

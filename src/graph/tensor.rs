@@ -99,4 +99,12 @@ impl TensorInfo {
     pub fn in_texture(&self) -> bool {
         self.layout == Layout::Texture
     }
+    /// The texture of a texture-held tensor, `[width, height, layers]`: `None` for any other
+    /// tensor and for a shape that is not `[H, W, C]` with C a multiple of 4.
+    pub fn texels(&self) -> Option<[usize; 3]> {
+        match self.shape[..] {
+            [h, w, c] if self.in_texture() && c % 4 == 0 => Some([w, h, c / 4]),
+            _ => None,
+        }
+    }
 }
