@@ -12,6 +12,7 @@ use dcirnet::cpu::conv::{Conv, Map};
 use dcirnet::graph::{DeviceTraits, Graph, TensorId};
 use dcirnet::ops::conv::{self, BatchNorm, ConvInput, ConvParams, ConvSpec, Segment};
 use dcirnet::ops::gemm::{self, Act};
+use dcirnet::ops::texels;
 use dcirnet::{cpu, KernelProfile};
 use rand::rngs::SmallRng;
 use rand::Rng;
@@ -47,6 +48,17 @@ struct ConvCase {
 
 /// Checks one conv against the CPU oracle; returns the shaders its dispatches ran.
 fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<&'static str> {
+    check_conv_reading(profile, case, salt, false)
+}
+
+/// [`check_conv`], with `texels`: the conv reads channels 4.. of a map 8 channels wider, moved
+/// into a texture-held tensor first (`ops::texels`); the moved copy is checked too, exactly.
+fn check_conv_reading(
+    profile: KernelProfile,
+    case: &ConvCase,
+    salt: u64,
+    texels: bool,
+) -> Vec<&'static str> {
     let mut r = rng(salt);
     let ConvCase {
         h,
@@ -68,7 +80,14 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<&'stati
     let res = values(&mut r, oh * ow * cout, 1.0);
 
     let mut g = Graph::new(profile);
-    let tx = g.input("x", &[h, w, cin]);
+    let margin = if texels { 4 } else { 0 };
+    let wide = random_map(&mut r, h, w, cin + 2 * margin);
+    let tx = g.input("x", &[h, w, cin + 2 * margin]);
+    let a = if texels {
+        texels::to_texels(&mut g, tx, (margin, cin), "x.texels").unwrap()
+    } else {
+        tx
+    };
     let tr = g.input("res", &[oh, ow, cout]);
     let cw = conv::conv_weight(
         &mut g,
@@ -85,19 +104,36 @@ fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<&'stati
         act: case.act,
         residual: case.residual.then_some(tr),
     };
-    let out = conv::conv2d(&mut g, tx, &cw, spec, "conv").unwrap();
+    let out = conv::conv2d(&mut g, a, &cw, spec, "conv").unwrap();
     assert_eq!(g.shape(out), [oh, ow, cout]);
+    let x = if texels {
+        slice_channels(&wide, margin, cin)
+    } else {
+        x
+    };
     let shaders = g
         .nodes()
         .iter()
         .flat_map(|n| n.dispatches.iter().map(|d| d.kernel.shader))
         .collect();
     g.mark_output(out);
-    let mut inputs: Vec<(TensorId, &[f32])> = vec![(tx, &x.data)];
+    if texels {
+        g.mark_output(a);
+    }
+    let mut inputs: Vec<(TensorId, &[f32])> = vec![(tx, if texels { &wide.data } else { &x.data })];
     if case.residual {
         inputs.push((tr, &res));
     }
-    let got = run_poisoned(profile, &g, &inputs, &[out]).remove(0);
+    let mut outs = run_poisoned(profile, &g, &inputs, &[out, a][..1 + texels as usize]);
+    let got = outs.remove(0);
+    if texels {
+        assert_eq!(
+            outs[0],
+            x.data,
+            "the texture-held copy of channels {margin}..{}",
+            margin + cin
+        );
+    }
     let want = cpu::conv::conv2d(
         &x,
         &Conv {
@@ -238,6 +274,52 @@ fn narrow_conv_matches_reference_in_both_profiles() {
             );
         }
     }
+}
+
+/// Convs reading a texture-held map (the CPU profile's `A_TEXTURE` GEMM, as the refinement's
+/// full-resolution convs read theirs): random sizes, vec4 channels, strides 1 and 2, 3×3, 5×5 and
+/// 1×1 kernels, Ns that are no multiple of 4 or 16 (which a buffer read would give to a strip
+/// conv), every epilogue; and the GPU profile refusing such an input by name.
+#[test]
+fn conv_from_a_texture_held_map_matches_reference() {
+    let mut r = rng(1700);
+    let mut case = |k, stride, cin, cout, act, residual: bool| ConvCase {
+        h: size(&mut r, 5, 41),
+        w: size(&mut r, 5, 37),
+        cin,
+        cout,
+        k,
+        stride,
+        pad: k / 2,
+        bias: residual,
+        bn: !residual,
+        act,
+        residual,
+    };
+    let cases = [
+        case(3, 1, 16, 80, Act::Relu, false),
+        case(3, 1, 16, 3, Act::None, true),
+        case(3, 2, 8, 20, Act::Silu, true),
+        case(5, 1, 12, 7, Act::Gelu, false),
+        case(1, 1, 32, 48, Act::None, false),
+    ];
+    for (i, case) in cases.iter().enumerate() {
+        let shaders = check_conv_reading(KernelProfile::Cpu, case, 1710 + i as u64, true);
+        assert!(
+            shaders.contains(&"texels") && shaders.contains(&"gemm_cpu"),
+            "{}->{}: {shaders:?}",
+            case.cin,
+            case.cout
+        );
+    }
+    let mut g = Graph::new(KernelProfile::Gpu);
+    let x = g.input("x", &[9, 7, 8]);
+    let t = texels::to_texels(&mut g, x, (0, 8), "x.texels").unwrap();
+    let cw = conv::conv_weight(&mut g, "w", &[4, 8, 3, 3], &[0.0; 288], None, None).unwrap();
+    let err = conv::conv2d(&mut g, t, &cw, ConvSpec::same(3, Act::None), "conv")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("x.texels") && err.contains("texture"), "{err}");
 }
 
 /// The CPU reference of a 3×3, stride-1, same-padded conv of `x` with a bias.

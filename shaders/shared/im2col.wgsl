@@ -9,8 +9,10 @@
 #import operands
 
 struct ASrc {
-    // First channel of the (top-left) source pixel.
+    // First channel of the (top-left) source pixel; with A_TEXTURE the first layer.
     base: u32,
+    // A_TEXTURE: the source texel.
+    xy: vec2<u32>,
     // RESAMPLE: from the top-left corner to its right and lower neighbours.
     dx: u32,
     dy: u32,
@@ -54,7 +56,12 @@ fn conv_source(origin: vec2<i32>, t: vec2<i32>) -> ASrc {
     s.dx = (x1 - x0) * p.x_stride / A_LANES;
     s.dy = (y1 - y0) * p.src_w * p.x_stride / A_LANES;
 #else
+#ifdef A_TEXTURE
+    s.xy = vec2<u32>(x, y);
+    s.base = p.x_off / 4u;
+#else
     s.base = ((y * p.in_w + x) * p.x_stride + p.x_off) / A_LANES;
+#endif
 #endif
     return s;
 }
@@ -62,5 +69,10 @@ fn conv_source(origin: vec2<i32>, t: vec2<i32>) -> ASrc {
 // Element kk (channels, or channel quads with AVEC4) of a direct (not resampled) source: zero
 // outside the grid.
 fn a_load(s: ASrc, kk: u32) -> AV {
+#ifdef A_TEXTURE
+    // The coordinates are clamped into the grid above, so the fetch is in range.
+    return select(AV(0.0), textureLoad(a_tex, s.xy, s.base + kk, 0), s.on);
+#else
     return select(AV(0.0), a_at(s.base + kk), s.on);
+#endif
 }

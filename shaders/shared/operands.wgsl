@@ -8,6 +8,13 @@ const A_LANES: u32 = 4u;
 alias AV = f32;
 const A_LANES: u32 = 1u;
 #endif
+// A_TEXTURE (the CPU profile's GEMM, with AVEC4): A is a texture-held map, `[H, W, C]` as C/4
+// layers of rgba32float texels (`Layout::Texture`), read by `a_load` in snippet im2col: on
+// lavapipe a texel fetch costs less than half a storage-buffer vec4 at addresses that differ
+// between lanes (notes/thin-layers.md).
+#ifdef A_TEXTURE
+@group(0) @binding(1) var a_tex: texture_2d_array<f32>;
+#else
 // A_F16 (a plain matrix the GPU profile stores as f16): A read as f16 and widened by `a_at`.
 #ifdef A_F16
 #ifdef AVEC4
@@ -23,6 +30,7 @@ const A_LANES: u32 = 1u;
 fn a_at(i: u32) -> AV {
     return AV(a[i]);
 }
+#endif
 // B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns;
 // with B_F16 stored as f16 (the GPU profile's f16 storage) and widened to f32 where it is read.
 #ifdef B_F16

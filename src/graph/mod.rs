@@ -15,7 +15,7 @@ mod warm_up;
 
 pub use dispatch::{grid, groups, Binding, Dispatch};
 pub use plan::{MemoryPlan, MemoryReport};
-pub use prepared::{check_limits, PreparedGraph};
+pub use prepared::{check_limits, NodeReport, PreparedGraph};
 pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
 pub use warm_up::{WarmUpEvent, WarmUpStep};
 

@@ -40,6 +40,9 @@ pub struct NodeReport {
     pub flops: u64,
     /// Its dispatches, as indices into the graph's dispatch list.
     pub dispatches: std::ops::Range<usize>,
+    /// The shader (file stem in `shaders/`) of each of its dispatches, in order: what a report
+    /// groups nodes by, e.g. `gemm_cpu`.
+    pub shaders: Vec<&'static str>,
 }
 
 /// The texture of a tensor held in one ([`Layout::Texture`](super::Layout::Texture)).
@@ -430,6 +433,7 @@ fn bind_dispatches(
             stage: node.stage.clone(),
             flops: node.flops,
             dispatches: start..dispatches.len(),
+            shaders: node.dispatches.iter().map(|d| d.kernel.shader).collect(),
         });
     }
     Ok(BoundDispatches {

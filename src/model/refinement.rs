@@ -11,12 +11,13 @@ use super::config::DcirConfig;
 use super::convs;
 use super::weight_path::{ConvLayer, WeightPath};
 use super::WeightStore;
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, TensorId};
 use crate::ops::conv::{self, ConvInput, ConvParams, ConvSpec, Segment};
 use crate::ops::cspn::{self, Head, Kernels, PropagationInputs};
-use crate::ops::gemm::{self, Act, Epilogue};
-use crate::ops::{pixel, resize};
+use crate::ops::gemm::{self, Act, Epilogue, StripConv};
+use crate::ops::{pixel, resize, texels};
 
 /// The refinement's path in the state dict.
 pub const PREFIX: &str = "refine";
@@ -136,7 +137,9 @@ pub fn refinement(
     let rw = weights(&WeightPath::new(PREFIX), cfg);
     g.set_stage(PREFIX);
     let gmap = neck(g, store, &rw, f_dec, [rgb, d0, raw], (h, w))?;
-    let hidden = first_layers(g, store, &rw, gmap)?;
+    // G as the first layers and convct read it (one texture-held copy for both).
+    let g_read = read_by_texels(g, gmap.into(), &format!("{PREFIX}.g.texels"))?;
+    let hidden = first_layers(g, store, &rw, g_read)?;
     let kernels = affinity_kernels(g, store, &rw, &hidden)?;
     let (phi, beta) = confidence_and_kernel_weights(g, store, &rw, &hidden, raw)?;
     let (m, l) = cspn::propagate(
@@ -151,7 +154,7 @@ pub fn refinement(
         cfg.cspn_steps,
         &format!("{PREFIX}.cspn.propagate"),
     )?;
-    let (alpha, d_ref) = step_blend(g, store, &rw.convct, gmap, [d0, m, l], (h, w))?;
+    let (alpha, d_ref) = step_blend(g, store, &rw.convct, g_read, [d0, m, l], (h, w))?;
     Ok(Refined {
         g: gmap,
         phi,
@@ -200,7 +203,9 @@ fn neck(
     let wf = convs::packed_conv(g, store, &fuse.name, fuse.shape, true, &segs, 1, || {
         convs::params(store, fuse)
     })?;
-    conv::conv2d(g, cat, &wf, ConvSpec::same(3, Act::Relu), &fuse.module)
+    let input = read_by_texels(g, cat.into(), &format!("{PREFIX}.neck_cat.texels"))?;
+    let relu3 = ConvSpec::same(3, Act::Relu);
+    conv::conv2d_cat(g, &[input], None, &wf, relu3, &fuse.module)
 }
 
 /// The five heads' first layers reading G (weight3x3, weight5x5, weight7x7, convmask, convck),
@@ -209,7 +214,7 @@ fn first_layers(
     g: &mut Graph,
     store: &WeightStore,
     rw: &RefinementWeights,
-    gmap: TensorId,
+    gmap: ConvInput,
 ) -> Result<Vec<ConvInput>> {
     let firsts: Vec<&ConvLayer> = rw
         .affinity
@@ -239,7 +244,14 @@ fn first_layers(
             convs::stack(&stack_key, &ps)
         },
     )?;
-    let hidden = conv::conv2d(g, gmap, &wh, ConvSpec::same(3, Act::Relu), &stack_key)?;
+    let hidden = conv::conv2d_cat(
+        g,
+        &[gmap],
+        None,
+        &wh,
+        ConvSpec::same(3, Act::Relu),
+        &stack_key,
+    )?;
     Ok((0..firsts.len())
         .map(|j| ConvInput {
             tensor: hidden,
@@ -248,7 +260,21 @@ fn first_layers(
         .collect())
 }
 
-/// A head's second layer on its slice of the stacked first layers, outputs padded to 4.
+/// `input` the way the CPU profile's GEMM reads a conv input fastest: as a texture-held copy
+/// (texel fetches cost less than half a buffer read there, notes/thin-layers.md). The copy costs
+/// a read and a write of the map, worth it for the refinement's full-resolution convs. Other
+/// profiles, and channels that are not quads, keep the buffer.
+fn read_by_texels(g: &mut Graph, input: ConvInput, label: &str) -> Result<ConvInput> {
+    let (_, _, c) = g.hwc(input.tensor, label)?;
+    let (off, count) = input.channels.unwrap_or((0, c));
+    if g.profile() != KernelProfile::Cpu || c % 4 != 0 || off % 4 != 0 || count % 4 != 0 {
+        return Ok(input);
+    }
+    Ok(texels::to_texels(g, input.tensor, (off, count), label)?.into())
+}
+
+/// A head's second layer on its slice of the stacked first layers, outputs padded to 4; read
+/// from a texture where the GEMM (not a strip conv) runs it.
 fn second_layer(
     g: &mut Graph,
     store: &WeightStore,
@@ -264,6 +290,11 @@ fn second_layer(
         convs::params(store, layer)
     })?;
     let lin3 = ConvSpec::same(3, Act::None);
+    let input = if StripConv::takes(g.profile(), layer.shape[3], 1, wk.n) {
+        input
+    } else {
+        read_by_texels(g, input, &format!("{label}.texels"))?
+    };
     conv::conv2d_cat(g, &[input], None, &wk, lin3, label)
 }
 
@@ -318,13 +349,16 @@ fn step_blend(
     g: &mut Graph,
     store: &WeightStore,
     convct: &CspnHead,
-    gmap: TensorId,
+    gmap: ConvInput,
     [d0, m, l]: [TensorId; 3],
     (h, w): (usize, usize),
 ) -> Result<(TensorId, TensorId)> {
     let hs = resize::concat(g, &[d0, m, l], (h, w), 4, &format!("{PREFIX}.cspn.hs"))?;
     let first = &convct.first;
-    let cr = g.shape(gmap)[2];
+    let cr = match gmap.channels {
+        Some((_, count)) => count,
+        None => g.shape(gmap.tensor)[2],
+    };
     let segs = [
         Segment {
             cin: cr,
@@ -339,14 +373,7 @@ fn step_blend(
         convs::params(store, first)
     })?;
     let relu3 = ConvSpec::same(3, Act::Relu);
-    let t = conv::conv2d_cat(
-        g,
-        &[gmap.into(), hs.into()],
-        None,
-        &wc,
-        relu3,
-        &first.module,
-    )?;
+    let t = conv::conv2d_cat(g, &[gmap, hs.into()], None, &wc, relu3, &first.module)?;
     let second = &convct.second;
     let wk = convs::conv(g, store, second, 4)?;
     let a_logits = conv::conv2d(g, t, &wk, ConvSpec::same(3, Act::None), &second.name)?;

@@ -16,6 +16,7 @@
 
 use super::gemm::{self, AMode, Act, GemmParams, Variant, B_ALIGN};
 use super::resize;
+use crate::context::KernelProfile;
 use crate::error::{Error, Result};
 use crate::graph::{Graph, Layout, TensorId};
 use std::sync::Arc;
@@ -482,6 +483,18 @@ pub fn conv2d_cat(
     for (pos, &i) in order.iter().enumerate() {
         let (mut h, mut wd, mut c, mut off, count) = geo[i];
         let mut x = inputs[i].tensor;
+        if g.info(x).in_texture()
+            && (profile != KernelProfile::Cpu
+                || (h, wd) != (gh, gw)
+                || off % 4 != 0
+                || count % 4 != 0)
+        {
+            return Err(Error::Shape(format!(
+                "{label}: input '{}' is held in a texture, which only the CPU profile's GEMM reads, \
+                 on the conv's own grid and in channel quads",
+                g.info(x).name
+            )));
+        }
         if (h, wd) != (gh, gw) && !gemm::fuses_resample(profile) {
             let name = format!("{label}.resize{i}");
             x = resize::resize_channels(g, x, (off, count), (gh, gw), None, &name)?;

@@ -22,6 +22,8 @@ use bytemuck::{Pod, Zeroable};
 /// Rows of C per invocation of the CPU kernel: 24 × 16 outputs, twice as fast as 16 × 16 on
 /// lavapipe although it takes twice as long to compile (PERF.md).
 pub const CPU_TM: usize = 24;
+/// Rows of C per invocation of the CPU kernel reading A from a texture (`A_TEXTURE`).
+pub const CPU_TEXTURE_TM: usize = 12;
 /// Padding of B's row stride, so the CPU kernel's 16-wide column blocks stay in a row.
 pub const B_ALIGN: usize = 16;
 
@@ -47,11 +49,21 @@ impl StripConv {
     /// as a strip conv: CPU profile, a conv read directly, stride 1, one of the [`Self::KW`]
     /// widths, and fewer columns to compute in 4-column blocks than in the GEMM's 16-column ones.
     pub fn applies(profile: KernelProfile, a: AMode, params: &GemmParams) -> bool {
-        let n = params.n as usize;
+        a == AMode::Im2col
+            && Self::takes(
+                profile,
+                params.kw as usize,
+                params.stride as usize,
+                params.n as usize,
+            )
+    }
+
+    /// Whether a conv read directly, `kw` taps wide with `stride` and `n` outputs, runs as a
+    /// strip conv in `profile` (see [`Self::applies`]).
+    pub fn takes(profile: KernelProfile, kw: usize, stride: usize, n: usize) -> bool {
         profile == KernelProfile::Cpu
-            && a == AMode::Im2col
-            && params.stride == 1
-            && Self::KW.contains(&(params.kw as usize))
+            && stride == 1
+            && Self::KW.contains(&kw)
             && n.next_multiple_of(Self::TN) < n.next_multiple_of(16)
     }
 
@@ -340,6 +352,9 @@ pub struct Variant {
     pub a_f16: bool,
     /// C stored as f16 (GPU profile).
     pub c_f16: bool,
+    /// A is a texture-held map (CPU profile, with `avec4`: [`Layout::Texture`]), read with
+    /// texel fetches.
+    pub a_texture: bool,
 }
 
 impl Variant {
@@ -355,6 +370,25 @@ impl Variant {
             b_f16: false,
             a_f16: false,
             c_f16: false,
+            a_texture: false,
+        }
+    }
+
+    /// Rows of C per invocation of the CPU kernel.
+    pub fn cpu_tm(&self) -> usize {
+        if self.a_texture {
+            CPU_TEXTURE_TM
+        } else {
+            CPU_TM
+        }
+    }
+
+    /// The slot A is bound at: a texture or a buffer.
+    pub fn a_slot(&self) -> crate::shader::Slot {
+        if self.a_texture {
+            slot::A_TEXELS
+        } else {
+            slot::A
         }
     }
 
@@ -363,8 +397,9 @@ impl Variant {
     ///
     /// # Panics
     /// On [`AMode::Resample`] in a profile that does not [fuse](fuses_resample) it (the graph
-    /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), and on f16 storage
-    /// in the CPU profile ([`Graph::set_f16_storage`] refuses them).
+    /// builders resize such inputs first, [`crate::ops::conv::conv2d_cat`]), on f16 storage
+    /// in the CPU profile ([`Graph::set_f16_storage`] refuses them), and on a texture-held A
+    /// outside the CPU profile or without `avec4` (`conv2d_cat` refuses those).
     pub fn key(&self, profile: KernelProfile) -> KernelKey {
         let mut d = Defines::new();
         match profile {
@@ -373,12 +408,18 @@ impl Variant {
                     self.a != AMode::Resample && !(self.b_f16 || self.a_f16 || self.c_f16),
                     "the CPU profile has no resampling or f16 GEMM"
                 );
-                d.set("TM", CPU_TM as u32)
+                assert!(
+                    self.avec4 || !self.a_texture,
+                    "a texture-held A is read as vec4"
+                );
+                d.set("TM", self.cpu_tm() as u32)
                     .flag_if("AVEC4", self.avec4)
-                    .flag_if("CVEC4", self.cvec4);
+                    .flag_if("CVEC4", self.cvec4)
+                    .flag_if("A_TEXTURE", self.a_texture);
                 KernelKey::new("gemm_cpu", d)
             }
             KernelProfile::Gpu => {
+                assert!(!self.a_texture, "the GPU profile reads A from buffers");
                 d.flag_if("AVEC4", self.avec4)
                     .flag_if("IM2COL", self.a != AMode::Matrix)
                     .flag_if("RESAMPLE", self.a == AMode::Resample)
@@ -503,6 +544,8 @@ pub mod slot {
     use crate::shader::Slot;
     /// A.
     pub const A: Slot = Slot::read(1);
+    /// A held in a texture (the CPU profile's `A_TEXTURE` variants).
+    pub const A_TEXELS: Slot = Slot::read_texels(1);
     /// B.
     pub const B: Slot = Slot::read(2);
     /// The bias (always bound, read when [`super::GemmParams::bias`] is set).
@@ -529,11 +572,11 @@ pub fn col_blocks(n: usize) -> usize {
 }
 
 /// Workgroup counts of a GEMM kernel for C of `m × n`.
-pub fn workgroups(profile: KernelProfile, m: usize, n: usize) -> [u32; 3] {
+pub fn workgroups(profile: KernelProfile, variant: &Variant, m: usize, n: usize) -> [u32; 3] {
     match profile {
         KernelProfile::Cpu => {
             let cb = col_blocks(n);
-            [groups(n, 16 * cb), groups(m, 16 / cb * CPU_TM), 1]
+            [groups(n, 16 * cb), groups(m, 16 / cb * variant.cpu_tm()), 1]
         }
         KernelProfile::Gpu => {
             let t = GpuTile::for_problem(m, n);
@@ -577,6 +620,7 @@ pub fn dispatches(
         a_f16: f16(ops.a),
         b_f16: f16(ops.b),
         c_f16: f16(ops.c),
+        a_texture: g.info(ops.a).in_texture(),
         ..variant
     };
     let depth = match variant.a {
@@ -591,8 +635,8 @@ pub fn dispatches(
             .bind(slot::RESIDUAL, ops.residual.unwrap_or(filler))
     };
     let gemm = |variant: Variant, params: &GemmParams, c: TensorId, splits: u32| {
-        let [x, y, _] = workgroups(profile, m, n);
-        let d = if StripConv::applies(profile, variant.a, params) {
+        let [x, y, _] = workgroups(profile, &variant, m, n);
+        let d = if StripConv::applies(profile, variant.a, params) && !variant.a_texture {
             Dispatch::new(
                 StripConv::key(params.kw as usize, variant.avec4, variant.cvec4),
                 StripConv::workgroups(params),
@@ -600,7 +644,10 @@ pub fn dispatches(
         } else {
             Dispatch::new(variant.key(profile), [x, y, splits])
         };
-        let d = d.params(params).bind(slot::A, ops.a).bind(slot::B, ops.b);
+        let d = d
+            .params(params)
+            .bind(variant.a_slot(), ops.a)
+            .bind(slot::B, ops.b);
         epilogue(d, ops.b).bind(slot::C, c)
     };
     let Some(split) = SplitK::for_problem(profile, m, n, depth) else {
@@ -661,6 +708,14 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
                     ..plain
                 });
             }
+            for cvec4 in [false, true] {
+                list.push(Variant {
+                    avec4: true,
+                    cvec4,
+                    a_texture: true,
+                    ..plain
+                });
+            }
             for kw in StripConv::KW {
                 for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
                     strips.push(StripConv::key(kw, avec4, cvec4));
@@ -694,23 +749,19 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             }
         }
     }
-    let interface = KernelInterface::new::<GemmParams>(&[
-        slot::A,
-        slot::B,
-        slot::BIAS,
-        slot::RESIDUAL,
-        slot::C,
-    ]);
+    let interface = |a: crate::shader::Slot| {
+        KernelInterface::new::<GemmParams>(&[a, slot::B, slot::BIAS, slot::RESIDUAL, slot::C])
+    };
     let mut v: Vec<KernelVariant> = list
         .into_iter()
         .map(|variant| KernelVariant {
             key: variant.key(profile),
-            interface: interface.clone(),
+            interface: interface(variant.a_slot()),
         })
         .collect();
     v.extend(strips.into_iter().map(|key| KernelVariant {
         key,
-        interface: interface.clone(),
+        interface: interface(slot::A),
     }));
     if profile == KernelProfile::Gpu {
         for c_f16 in [false, true] {

@@ -15,6 +15,7 @@ pub mod pixel;
 pub mod prepare_input;
 pub mod resize;
 pub mod space_to_depth;
+pub mod texels;
 
 use crate::context::KernelProfile;
 use crate::shader::KernelVariant;
@@ -36,5 +37,6 @@ pub fn all_variants() -> Vec<KernelVariant> {
     v.extend(fusion_gate::variants());
     v.extend(pixel::variants());
     v.extend(cspn::variants());
+    v.extend(texels::variants());
     v
 }

@@ -5,7 +5,8 @@
 //! and with the four levels read and resized inside the A-read), the same for the tiny
 //! configuration, the full-resolution refinement convs (the narrow ones run as strip convs in
 //! the CPU profile), the fusion gates' 7×7 single convs, and plain GEMMs of the same M×K×N.
-//! `--only A,B` keeps the cases whose name contains one of the strings.
+//! `--only A,B` keeps the cases whose name contains one of the strings; `--repeat N` runs the kept
+//! cases N times in turn, so that twins (a conv read from a buffer and from a texture) alternate.
 
 use dcirnet::graph::{Graph, PreparedGraph, TensorId};
 use dcirnet::model::decoder::CatMode;
@@ -22,13 +23,15 @@ use crate::bench_gemm::random;
 /// What one case builds.
 enum Case {
     /// A k×k conv, stride 1, same padding, ReLU, on an `h × w × cin` map (outputs padded to a
-    /// multiple of 4).
+    /// multiple of 4); with `texels`, the map moved into a texture first (`ops::texels`, its
+    /// time included) and read from there, as the refinement's CPU-profile convs read theirs.
     Conv {
         h: usize,
         w: usize,
         cin: usize,
         cout: usize,
         k: usize,
+        texels: bool,
     },
     /// A 3×3 conv over `levels` maps of `c` channels, level i at `(h >> i) × (w >> i)`, resized
     /// to `h × w`: materialised (concat, then one conv), per level (each level resized to a
@@ -48,7 +51,17 @@ enum Case {
 impl Case {
     fn name(&self) -> String {
         match *self {
-            Case::Conv { h, w, cin, cout, k } => format!("conv {k}x{k} {cin}->{cout} @{h}x{w}"),
+            Case::Conv {
+                h,
+                w,
+                cin,
+                cout,
+                k,
+                texels,
+            } => format!(
+                "conv {k}x{k} {cin}->{cout} @{h}x{w}{}",
+                if texels { " texels" } else { "" }
+            ),
             Case::Cat {
                 h,
                 w,
@@ -72,8 +85,20 @@ impl Case {
         let out;
         let mut inputs = Vec::new();
         match *self {
-            Case::Conv { h, w, cin, cout, k } => {
+            Case::Conv {
+                h,
+                w,
+                cin,
+                cout,
+                k,
+                texels,
+            } => {
                 let x = g.input("x", &[h, w, cin]);
+                let a = if texels {
+                    dcirnet::ops::texels::to_texels(&mut g, x, (0, cin), "x.texels").map_err(e)?
+                } else {
+                    x
+                };
                 // Narrow outputs padded to 4 channels, as the model packs them.
                 let p = ConvParams::new(
                     "w",
@@ -84,7 +109,7 @@ impl Case {
                 .map_err(e)?;
                 let seg = [Segment { cin, padded: cin }];
                 let cw = conv::conv_weight_from(&mut g, "w", &p, &seg, 4).map_err(e)?;
-                out = conv::conv2d(&mut g, x, &cw, ConvSpec::same(k, Act::Relu), "conv")
+                out = conv::conv2d(&mut g, a, &cw, ConvSpec::same(k, Act::Relu), "conv")
                     .map_err(e)?;
                 inputs.push(x);
             }
@@ -168,6 +193,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 64,
             cout: 64,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 56,
@@ -175,6 +201,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 256,
             cout: 64,
             k: 3,
+            texels: false,
         },
         Case::Cat {
             h: 56,
@@ -206,6 +233,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 16,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -213,6 +241,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 80,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -220,6 +249,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 48,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -227,6 +257,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 3,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -234,6 +265,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 8,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 56,
@@ -241,6 +273,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 32,
             cout: 3,
             k: 7,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -248,6 +281,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 16,
             cout: 24,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -255,6 +289,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 64,
             cout: 3,
             k: 3,
+            texels: false,
         },
         Case::Conv {
             h: 224,
@@ -262,6 +297,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 64,
             cout: 24,
             k: 3,
+            texels: false,
         },
         // The fusion gates' single convs (tiny, stage 0 at 240x320).
         Case::Conv {
@@ -270,6 +306,7 @@ fn cases(quick: bool) -> Vec<Case> {
             cin: 64,
             cout: 6,
             k: 7,
+            texels: false,
         },
         Case::Gemm {
             m: 3136,
@@ -283,66 +320,102 @@ fn cases(quick: bool) -> Vec<Case> {
         },
     ];
     if !quick {
-        v.extend([
-            // Paper configuration at 224x224.
-            Case::Conv {
-                h: 56,
-                w: 56,
-                cin: 512,
-                cout: 512,
-                k: 3,
-            },
-            Case::Gemm {
-                m: 3136,
-                k: 4608,
-                n: 512,
-            },
-            Case::Conv {
-                h: 56,
-                w: 56,
-                cin: 2048,
-                cout: 512,
-                k: 3,
-            },
-            Case::Cat {
-                h: 56,
-                w: 56,
-                c: 512,
-                levels: 4,
-                cout: 512,
-                mode: CatMode::Materialise,
-            },
-            Case::Cat {
-                h: 56,
-                w: 56,
-                c: 512,
-                levels: 4,
-                cout: 512,
-                mode: CatMode::PerLevel,
-            },
-            Case::Cat {
-                h: 56,
-                w: 56,
-                c: 512,
-                levels: 4,
-                cout: 512,
-                mode: CatMode::Fused,
-            },
-            Case::Conv {
-                h: 224,
-                w: 224,
-                cin: 32,
-                cout: 32,
-                k: 3,
-            },
-            Case::Gemm {
-                m: 1024,
-                k: 1024,
-                n: 1024,
-            },
-        ]);
+        v.extend(big_cases());
     }
-    v
+    // Each GEMM-run conv also read from a texture, right after its buffer-read twin.
+    let mut out = Vec::with_capacity(2 * v.len());
+    for case in v {
+        let twin = match case {
+            Case::Conv {
+                h,
+                w,
+                cin,
+                cout,
+                k,
+                texels: false,
+            } if cin % 4 == 0
+                && !gemm::StripConv::takes(KernelProfile::Cpu, k, 1, cout.next_multiple_of(4)) =>
+            {
+                Some(Case::Conv {
+                    h,
+                    w,
+                    cin,
+                    cout,
+                    k,
+                    texels: true,
+                })
+            }
+            _ => None,
+        };
+        out.push(case);
+        out.extend(twin);
+    }
+    out
+}
+
+/// The paper configuration's cases (left out by `--quick`).
+fn big_cases() -> Vec<Case> {
+    vec![
+        // Paper configuration at 224x224.
+        Case::Conv {
+            h: 56,
+            w: 56,
+            cin: 512,
+            cout: 512,
+            k: 3,
+            texels: false,
+        },
+        Case::Gemm {
+            m: 3136,
+            k: 4608,
+            n: 512,
+        },
+        Case::Conv {
+            h: 56,
+            w: 56,
+            cin: 2048,
+            cout: 512,
+            k: 3,
+            texels: false,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 512,
+            levels: 4,
+            cout: 512,
+            mode: CatMode::Materialise,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 512,
+            levels: 4,
+            cout: 512,
+            mode: CatMode::PerLevel,
+        },
+        Case::Cat {
+            h: 56,
+            w: 56,
+            c: 512,
+            levels: 4,
+            cout: 512,
+            mode: CatMode::Fused,
+        },
+        Case::Conv {
+            h: 224,
+            w: 224,
+            cin: 32,
+            cout: 32,
+            k: 3,
+            texels: false,
+        },
+        Case::Gemm {
+            m: 1024,
+            k: 1024,
+            n: 1024,
+        },
+    ]
 }
 
 /// Runs the benchmark and prints the table.
@@ -365,13 +438,18 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "{:>8} {:>40} {:>9} {:>10} {:>10} {:>12}",
         "profile", "case", "GFLOP", "ms", "GFLOP/s", "first run s"
     );
+    let repeat: usize = crate::flag(args, "--repeat")
+        .unwrap_or("1")
+        .parse()
+        .map_err(|_| "bad --repeat")?;
     for &profile in &profiles {
         let ctx = base.with_profile(profile);
-        for case in cases(quick)
+        let kept: Vec<Case> = cases(quick)
             .into_iter()
             .filter(|c| only.split(',').any(|o| c.name().contains(o)))
-        {
-            let (per, first, flop) = time_case(&ctx, &case, min)?;
+            .collect();
+        for case in (0..repeat).flat_map(|_| &kept) {
+            let (per, first, flop) = time_case(&ctx, case, min)?;
             println!(
                 "{:>8} {:>40} {:>9.3} {:>10.2} {:>10.2} {:>12.2}",
                 profile.name(),

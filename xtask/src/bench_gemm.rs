@@ -22,8 +22,8 @@ pub fn random(n: usize, rng: &mut SmallRng) -> Vec<f32> {
     (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
 }
 
-/// Seconds per GEMM on the GPU: the graph is encoded `reps` times into one submission.
-fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Result<f64, String> {
+/// A random `A[M,K] · W[K,N]` prepared on `ctx`, its input written.
+fn prepared_gemm(ctx: &GpuContext, m: usize, k: usize, n: usize) -> Result<PreparedGraph, String> {
     let mut rng = SmallRng::seed_from_u64(1);
     let mut g = Graph::new(ctx.profile());
     let a = g.input("a", &[m, k]);
@@ -35,9 +35,44 @@ fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Re
     let p = PreparedGraph::new(ctx, &g, "bench").map_err(|e| e.to_string())?;
     p.write_input(ctx.queue(), a, &random(m * k, &mut rng))
         .map_err(|e| e.to_string())?;
+    Ok(p)
+}
+
+/// Seconds per GEMM on the GPU: the graph is encoded `reps` times into one submission.
+fn time_gpu(ctx: &GpuContext, m: usize, k: usize, n: usize, min: Duration) -> Result<f64, String> {
+    let p = prepared_gemm(ctx, m, k, n)?;
     let (jit, per) = time_prepared(ctx, &p, min)?;
     eprintln!("  {} {m}x{k}x{n}: first dispatch {jit:.2} s", ctx.profile());
     Ok(per)
+}
+
+/// The 1024³ GEMM prepared once and sampled between the frames of another benchmark, so that
+/// each frame is compared with the GEMM rate of the same few seconds: on a shared CPU the rate
+/// drifts by more than the differences being measured.
+pub struct CeilingProbe {
+    prepared: PreparedGraph,
+}
+
+impl CeilingProbe {
+    pub const SIZE: usize = 1024;
+
+    pub fn new(ctx: &GpuContext) -> Result<CeilingProbe, String> {
+        let n = Self::SIZE;
+        let prepared = prepared_gemm(ctx, n, n, n)?;
+        time_prepared(ctx, &prepared, Duration::ZERO)?;
+        Ok(CeilingProbe { prepared })
+    }
+
+    /// GFLOP/s of one GEMM run now (a single submission, about 0.2–0.5 s on lavapipe).
+    pub fn sample(&self, ctx: &GpuContext) -> Result<f64, String> {
+        let n = Self::SIZE;
+        let mut enc = ctx.device().create_command_encoder(&Default::default());
+        self.prepared.encode(&mut enc);
+        let t = Instant::now();
+        ctx.queue().submit([enc.finish()]);
+        ctx.wait_idle().map_err(|e| e.to_string())?;
+        Ok(2.0 * (n * n * n) as f64 / t.elapsed().as_secs_f64() / 1e9)
+    }
 }
 
 /// Times a prepared graph: `(seconds of the first run, shader JIT included; seconds per run)`,

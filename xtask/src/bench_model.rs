@@ -1,10 +1,12 @@
 //! `bench model`: the whole DCIRNet end to end (frame in, completed depth read back) for the
 //! paper and tiny configurations, next to the PyTorch reference on the CPU with the same weights
-//! in the same run, with GFLOP/s against the GEMM ceiling of the same run, per-stage GPU times,
+//! in the same run, with GFLOP/s against the GEMM ceiling of the same run (and against 1024³
+//! GEMM samples taken between the warm frames: the "paired" ratio), per-stage GPU times,
 //! the number of pipelines, the static memory plan, and the cold start (at every size) of a new
 //! process with an empty and a populated Mesa shader cache.
 
-use dcirnet::graph::timing;
+use crate::bench_gemm::CeilingProbe;
+use dcirnet::graph::{timing, NodeReport, PreparedGraph};
 use dcirnet::{CompleterOptions, DcirNet, DepthCompleter, GpuContext};
 use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
@@ -54,6 +56,104 @@ pub(crate) struct EngineRow {
     pub memory: dcirnet::graph::MemoryReport,
     /// The completed depth of the last run (the frame of [`frame`] with seed 7).
     pub depth: Vec<f32>,
+    /// With a probe: the 1024³ GEMM rate sampled before the first and after every warm frame.
+    pub ceiling: Option<timing::Spread>,
+    /// With a probe: each warm frame's GFLOP/s over the mean of the GEMM samples either side of
+    /// it, so that the machine's drift between frames cancels out of the ratio.
+    pub paired_ratio: Option<timing::Spread>,
+    /// With a probe: the [`node_classes`] table.
+    pub classes: Vec<ClassRow>,
+}
+
+/// Timed passes per class table: each takes about a frame and a GEMM sample.
+const CLASS_PASSES: usize = 3;
+
+/// Which nodes a row of the class table sums: the kinds of work the whole-network rate is made
+/// of, so that a ratio to the GEMM rate can be read per kind (#12 item 4 names the refinement
+/// and the GEMM-shaped layers).
+type ClassFilter = fn(&NodeReport) -> bool;
+
+fn is_gemm_shaped(n: &NodeReport) -> bool {
+    n.shaders.iter().any(|s| {
+        matches!(
+            *s,
+            "gemm_cpu" | "gemm_gpu" | "gemm_split_k" | "conv_strip_cpu"
+        )
+    })
+}
+
+fn is_cspn(n: &NodeReport) -> bool {
+    n.shaders
+        .iter()
+        .any(|s| matches!(*s, "affinity" | "propagate"))
+}
+
+fn is_attention(n: &NodeReport) -> bool {
+    n.shaders.contains(&"window_attention")
+}
+
+const CLASSES: &[(&str, ClassFilter)] = &[
+    ("GEMM-shaped (GEMMs, convs)", is_gemm_shaped),
+    ("  in the refinement", |n| {
+        is_gemm_shaped(n) && n.stage == "refine"
+    }),
+    ("  elsewhere", |n| is_gemm_shaped(n) && n.stage != "refine"),
+    ("CSPN affinity, propagation", is_cspn),
+    ("window attention", is_attention),
+    ("everything else", |n| {
+        !is_gemm_shaped(n) && !is_cspn(n) && !is_attention(n)
+    }),
+    ("the refinement (stage)", |n| n.stage == "refine"),
+    ("all nodes", |_| true),
+];
+
+/// One row of the class table: median GPU seconds over the passes, FLOPs, and the pass's
+/// GFLOP/s over the mean of the 1024³ GEMM samples either side of it.
+pub(crate) struct ClassRow {
+    pub name: &'static str,
+    pub seconds: f64,
+    pub flops: u64,
+    pub paired_ratio: timing::Spread,
+}
+
+/// Times every node `passes` times with a GEMM sample before the first and after every pass, and
+/// sums the nodes per [`CLASSES`] row.
+fn node_classes(
+    ctx: &GpuContext,
+    graph: &PreparedGraph,
+    probe: &CeilingProbe,
+    passes: usize,
+) -> Result<Vec<ClassRow>, String> {
+    let mut gemm = vec![probe.sample(ctx)?];
+    let mut times = Vec::new();
+    for _ in 0..passes {
+        times.push(timing::time_nodes(ctx, graph).map_err(|e| e.to_string())?);
+        gemm.push(probe.sample(ctx)?);
+    }
+    Ok(CLASSES
+        .iter()
+        .map(|&(name, keep)| {
+            let nodes: Vec<usize> = (0..graph.nodes().len())
+                .filter(|&i| keep(&graph.nodes()[i]))
+                .collect();
+            let flops: u64 = nodes.iter().map(|&i| graph.nodes()[i].flops).sum();
+            let per_pass: Vec<f64> = times
+                .iter()
+                .map(|t| nodes.iter().map(|&i| t[i]).sum())
+                .collect();
+            let ratios: Vec<f64> = per_pass
+                .iter()
+                .zip(gemm.windows(2))
+                .map(|(t, g)| flops as f64 / t / 1e9 / (0.5 * (g[0] + g[1])))
+                .collect();
+            ClassRow {
+                name,
+                seconds: timing::median(&per_pass),
+                flops,
+                paired_ratio: timing::Spread::of(&ratios),
+            }
+        })
+        .collect())
 }
 
 pub(crate) fn bench_engine(
@@ -62,6 +162,7 @@ pub(crate) fn bench_engine(
     (h, w): (usize, usize),
     runs: usize,
     f16_storage: bool,
+    probe: Option<&CeilingProbe>,
 ) -> Result<EngineRow, String> {
     let e = |e: dcirnet::Error| e.to_string();
     let t = Instant::now();
@@ -75,28 +176,56 @@ pub(crate) fn bench_engine(
     let t = Instant::now();
     completer.complete(&rgb, &depth).map_err(e)?;
     let first_s = t.elapsed().as_secs_f64();
+    let graph = completer.graph();
+    let flops: u64 = graph.nodes().iter().map(|n| n.flops).sum();
     let mut warm = Vec::new();
     let mut out = Vec::new();
+    let mut gemm = probe
+        .map(|p| p.sample(ctx))
+        .transpose()?
+        .into_iter()
+        .collect::<Vec<_>>();
     for _ in 0..runs.max(1) {
         let t = Instant::now();
         out = completer.complete(&rgb, &depth).map_err(e)?.depth;
         warm.push(t.elapsed().as_secs_f64());
+        if let Some(p) = probe {
+            gemm.push(p.sample(ctx)?);
+        }
     }
+    let paired: Vec<f64> = warm
+        .iter()
+        .zip(gemm.windows(2))
+        .map(|(t, g)| flops as f64 / t / 1e9 / (0.5 * (g[0] + g[1])))
+        .collect();
+    let (ceiling, paired_ratio) = match probe {
+        Some(_) => (
+            Some(timing::Spread::of(&gemm)),
+            Some(timing::Spread::of(&paired)),
+        ),
+        None => (None, None),
+    };
     let warm = timing::Spread::of(&warm);
-    let graph = completer.graph();
     let times = timing::time_nodes(ctx, graph).map_err(e)?;
     let stages = crate::stage_totals(graph, &times);
+    let classes = match probe {
+        Some(p) => node_classes(ctx, graph, p, CLASS_PASSES)?,
+        None => Vec::new(),
+    };
     Ok(EngineRow {
         build_s,
         first_s,
         warm_min_s: warm.min,
         warm_max_s: warm.max,
         warm_median_s: warm.median,
-        flops: graph.nodes().iter().map(|n| n.flops).sum(),
+        flops,
         pipelines: graph.pipeline_count(),
         stages: stages.into_iter().map(|(k, (t, f))| (k, t, f)).collect(),
         memory: graph.memory(),
         depth: out,
+        ceiling,
+        paired_ratio,
+        classes,
     })
 }
 
@@ -265,6 +394,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         ctx.profile()
     );
     let ceiling_before = crate::bench_gemm::gemm_rate(&ctx, 1024, 1024, 1024)?;
+    let probe = CeilingProbe::new(&ctx)?;
     println!("GEMM ceiling (1024^3) at the start: {ceiling_before:.2} GFLOP/s");
     let mut summary = Vec::new();
     for config in configs.split(',') {
@@ -285,9 +415,15 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None
         };
         for &(h, w) in &sizes {
-            let r = bench_engine(&ctx, &net, (h, w), runs, false)?;
+            let r = bench_engine(&ctx, &net, (h, w), runs, false, Some(&probe))?;
             println!("\n{config} at {h}x{w}: build {:.2} s, first inference {:.2} s, warm median {:.3} s (min {:.3}) over {runs}; {} pipelines",
                 r.build_s, r.first_s, r.warm_median_s, r.warm_min_s, r.pipelines);
+            if let Some(c) = &r.ceiling {
+                println!(
+                    "  1024^3 GEMM between the frames: median {:.2} GFLOP/s ({:.2}-{:.2})",
+                    c.median, c.min, c.max
+                );
+            }
             let m = &r.memory;
             println!(
                 "  memory: intermediates {:.1} MB with reuse ({} slots) vs {:.1} MB one buffer each; textures {:.1} MB; io {:.1} MB; weights {:.1} MB; total {:.1} MB",
@@ -321,6 +457,28 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 r.flops as f64 / 1e9,
                 r.flops as f64 / total / 1e9
             );
+            if !r.classes.is_empty() {
+                println!(
+                    "  {:>36} {:>10} {:>8} {:>9} {:>17}",
+                    "kind of node (median of passes)", "ms", "GFLOP", "GFLOP/s", "paired (min-max)"
+                );
+            }
+            for c in &r.classes {
+                let p = &c.paired_ratio;
+                println!(
+                    "  {:>36} {:>10.2} {:>8.3} {:>9.2} {:>17}",
+                    c.name,
+                    c.seconds * 1e3,
+                    c.flops as f64 / 1e9,
+                    c.flops as f64 / c.seconds / 1e9,
+                    format!(
+                        "{:.0}% ({:.0}-{:.0})",
+                        100.0 * p.median,
+                        100.0 * p.min,
+                        100.0 * p.max
+                    )
+                );
+            }
             let t = reference
                 .as_ref()
                 .and_then(|m| m.get(&format!("{h}x{w}")).copied());
@@ -348,12 +506,13 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let ceiling = 0.5 * (ceiling_before + ceiling_after);
     println!("\nGEMM ceiling (1024^3): {ceiling_before:.2} GFLOP/s at the start, {ceiling_after:.2} at the end; mean {ceiling:.2}");
     println!(
-        "{:>6} {:>8} {:>11} {:>9} {:>8} {:>12} {:>9} {:>10} {:>8}",
+        "{:>6} {:>8} {:>11} {:>9} {:>8} {:>17} {:>12} {:>9} {:>10} {:>8}",
         "config",
         "size",
         "engine s",
         "GFLOP/s",
         "ceiling",
+        "paired (min-max)",
         "PyTorch s",
         "torch/us",
         "pipelines",
@@ -366,13 +525,22 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None => ("-".into(), "-".into()),
         };
         let cold = cold_s.map_or("-".into(), |c| format!("{c:.1}"));
+        let paired = r.paired_ratio.as_ref().map_or("-".into(), |p| {
+            format!(
+                "{:.0}% ({:.0}-{:.0})",
+                100.0 * p.median,
+                100.0 * p.min,
+                100.0 * p.max
+            )
+        });
         println!(
-            "{:>6} {:>8} {:>11.3} {:>9.2} {:>7.0}% {:>12} {:>9} {:>10} {:>8}",
+            "{:>6} {:>8} {:>11.3} {:>9.2} {:>7.0}% {:>17} {:>12} {:>9} {:>10} {:>8}",
             config,
             format!("{h}x{w}"),
             r.warm_median_s,
             rate,
             100.0 * rate / ceiling,
+            paired,
             ts,
             ratio,
             r.pipelines,
