@@ -63,15 +63,21 @@ impl CeilingProbe {
         Ok(CeilingProbe { prepared })
     }
 
-    /// GFLOP/s of one GEMM run now (a single submission, about 0.2–0.5 s on lavapipe).
-    pub fn sample(&self, ctx: &GpuContext) -> Result<f64, String> {
+    /// GFLOP/s of the GEMM run back to back for at least `min` now (each run about 0.2–0.5 s on
+    /// lavapipe): a window as long as the thing compared with it, so that both see the same kind
+    /// of interference from the rest of the machine.
+    pub fn sample(&self, ctx: &GpuContext, min: Duration) -> Result<f64, String> {
         let n = Self::SIZE;
-        let mut enc = ctx.device().create_command_encoder(&Default::default());
-        self.prepared.encode(&mut enc);
         let t = Instant::now();
-        ctx.queue().submit([enc.finish()]);
-        ctx.wait_idle().map_err(|e| e.to_string())?;
-        Ok(2.0 * (n * n * n) as f64 / t.elapsed().as_secs_f64() / 1e9)
+        let mut runs = 0usize;
+        while runs == 0 || t.elapsed() < min {
+            let mut enc = ctx.device().create_command_encoder(&Default::default());
+            self.prepared.encode(&mut enc);
+            ctx.queue().submit([enc.finish()]);
+            ctx.wait_idle().map_err(|e| e.to_string())?;
+            runs += 1;
+        }
+        Ok(2.0 * (n * n * n) as f64 * runs as f64 / t.elapsed().as_secs_f64() / 1e9)
     }
 }
 

@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 const USAGE: &str = "bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] \
 [--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start]";
@@ -124,12 +124,16 @@ fn node_classes(
     probe: &CeilingProbe,
     passes: usize,
 ) -> Result<Vec<ClassRow>, String> {
-    let mut gemm = vec![probe.sample(ctx)?];
-    let mut times = Vec::new();
+    let t = Instant::now();
+    let mut times = vec![timing::time_nodes(ctx, graph).map_err(|e| e.to_string())?];
+    // Each GEMM sample as long as a timed pass (the first pass only measures that).
+    let window = t.elapsed();
+    let mut gemm = vec![probe.sample(ctx, window)?];
     for _ in 0..passes {
         times.push(timing::time_nodes(ctx, graph).map_err(|e| e.to_string())?);
-        gemm.push(probe.sample(ctx)?);
+        gemm.push(probe.sample(ctx, window)?);
     }
+    times.remove(0);
     Ok(CLASSES
         .iter()
         .map(|&(name, keep)| {
@@ -180,8 +184,10 @@ pub(crate) fn bench_engine(
     let flops: u64 = graph.nodes().iter().map(|n| n.flops).sum();
     let mut warm = Vec::new();
     let mut out = Vec::new();
+    // Each GEMM sample as long as the first warm frame.
+    let window = Duration::from_secs_f64(first_s.min(10.0));
     let mut gemm = probe
-        .map(|p| p.sample(ctx))
+        .map(|p| p.sample(ctx, window))
         .transpose()?
         .into_iter()
         .collect::<Vec<_>>();
@@ -190,7 +196,7 @@ pub(crate) fn bench_engine(
         out = completer.complete(&rgb, &depth).map_err(e)?.depth;
         warm.push(t.elapsed().as_secs_f64());
         if let Some(p) = probe {
-            gemm.push(p.sample(ctx)?);
+            gemm.push(p.sample(ctx, window)?);
         }
     }
     let paired: Vec<f64> = warm
