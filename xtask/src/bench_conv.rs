@@ -49,6 +49,29 @@ enum Case {
 }
 
 impl Case {
+    /// A conv read from a buffer.
+    fn conv(h: usize, w: usize, cin: usize, cout: usize, k: usize) -> Case {
+        Case::Conv {
+            h,
+            w,
+            cin,
+            cout,
+            k,
+            texels: false,
+        }
+    }
+
+    fn cat(h: usize, w: usize, c: usize, levels: usize, cout: usize, mode: CatMode) -> Case {
+        Case::Cat {
+            h,
+            w,
+            c,
+            levels,
+            cout,
+            mode,
+        }
+    }
+
     fn name(&self) -> String {
         match *self {
             Case::Conv {
@@ -187,127 +210,22 @@ fn time_case(ctx: &GpuContext, case: &Case, min: Duration) -> Result<(f64, f64, 
 fn cases(quick: bool) -> Vec<Case> {
     let mut v = vec![
         // Tiny configuration (decoder 64 channels, Cr 16) at 224x224.
-        Case::Conv {
-            h: 56,
-            w: 56,
-            cin: 64,
-            cout: 64,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 56,
-            w: 56,
-            cin: 256,
-            cout: 64,
-            k: 3,
-            texels: false,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 64,
-            levels: 4,
-            cout: 64,
-            mode: CatMode::Materialise,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 64,
-            levels: 4,
-            cout: 64,
-            mode: CatMode::PerLevel,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 64,
-            levels: 4,
-            cout: 64,
-            mode: CatMode::Fused,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 16,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 80,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 48,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 3,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 8,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 56,
-            w: 56,
-            cin: 32,
-            cout: 3,
-            k: 7,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 16,
-            cout: 24,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 64,
-            cout: 3,
-            k: 3,
-            texels: false,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 64,
-            cout: 24,
-            k: 3,
-            texels: false,
-        },
+        Case::conv(56, 56, 64, 64, 3),
+        Case::conv(56, 56, 256, 64, 3),
+        Case::cat(56, 56, 64, 4, 64, CatMode::Materialise),
+        Case::cat(56, 56, 64, 4, 64, CatMode::PerLevel),
+        Case::cat(56, 56, 64, 4, 64, CatMode::Fused),
+        Case::conv(224, 224, 16, 16, 3),
+        Case::conv(224, 224, 16, 80, 3),
+        Case::conv(224, 224, 16, 48, 3),
+        Case::conv(224, 224, 16, 3, 3),
+        Case::conv(224, 224, 16, 8, 3),
+        Case::conv(56, 56, 32, 3, 7),
+        Case::conv(224, 224, 16, 24, 3),
+        Case::conv(224, 224, 64, 3, 3),
+        Case::conv(224, 224, 64, 24, 3),
         // The fusion gates' single convs (tiny, stage 0 at 240x320).
-        Case::Conv {
-            h: 60,
-            w: 80,
-            cin: 64,
-            cout: 6,
-            k: 7,
-            texels: false,
-        },
+        Case::conv(60, 80, 64, 6, 7),
         Case::Gemm {
             m: 3136,
             k: 576,
@@ -357,59 +275,17 @@ fn cases(quick: bool) -> Vec<Case> {
 fn big_cases() -> Vec<Case> {
     vec![
         // Paper configuration at 224x224.
-        Case::Conv {
-            h: 56,
-            w: 56,
-            cin: 512,
-            cout: 512,
-            k: 3,
-            texels: false,
-        },
+        Case::conv(56, 56, 512, 512, 3),
         Case::Gemm {
             m: 3136,
             k: 4608,
             n: 512,
         },
-        Case::Conv {
-            h: 56,
-            w: 56,
-            cin: 2048,
-            cout: 512,
-            k: 3,
-            texels: false,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 512,
-            levels: 4,
-            cout: 512,
-            mode: CatMode::Materialise,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 512,
-            levels: 4,
-            cout: 512,
-            mode: CatMode::PerLevel,
-        },
-        Case::Cat {
-            h: 56,
-            w: 56,
-            c: 512,
-            levels: 4,
-            cout: 512,
-            mode: CatMode::Fused,
-        },
-        Case::Conv {
-            h: 224,
-            w: 224,
-            cin: 32,
-            cout: 32,
-            k: 3,
-            texels: false,
-        },
+        Case::conv(56, 56, 2048, 512, 3),
+        Case::cat(56, 56, 512, 4, 512, CatMode::Materialise),
+        Case::cat(56, 56, 512, 4, 512, CatMode::PerLevel),
+        Case::cat(56, 56, 512, 4, 512, CatMode::Fused),
+        Case::conv(224, 224, 32, 32, 3),
         Case::Gemm {
             m: 1024,
             k: 1024,
