@@ -81,7 +81,7 @@ fn check_conv_reading(
 
     let mut g = Graph::new(profile);
     let margin = if texels { 4 } else { 0 };
-    let wide = random_map(&mut r, h, w, cin + 2 * margin);
+    let wide = texels.then(|| random_map(&mut r, h, w, cin + 2 * margin));
     let tx = g.input("x", &[h, w, cin + 2 * margin]);
     let a = if texels {
         texels::to_texels(&mut g, tx, (margin, cin), "x.texels").unwrap()
@@ -106,10 +106,9 @@ fn check_conv_reading(
     };
     let out = conv::conv2d(&mut g, a, &cw, spec, "conv").unwrap();
     assert_eq!(g.shape(out), [oh, ow, cout]);
-    let x = if texels {
-        slice_channels(&wide, margin, cin)
-    } else {
-        x
+    let x = match &wide {
+        Some(wide) => slice_channels(wide, margin, cin),
+        None => x,
     };
     let shaders = g
         .nodes()
@@ -120,7 +119,8 @@ fn check_conv_reading(
     if texels {
         g.mark_output(a);
     }
-    let mut inputs: Vec<(TensorId, &[f32])> = vec![(tx, if texels { &wide.data } else { &x.data })];
+    let mut inputs: Vec<(TensorId, &[f32])> =
+        vec![(tx, wide.as_ref().map_or(&x.data, |w| &w.data))];
     if case.residual {
         inputs.push((tr, &res));
     }
@@ -320,6 +320,14 @@ fn conv_from_a_texture_held_map_matches_reference() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("x.texels") && err.contains("texture"), "{err}");
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let x = g.input("x", &[9, 7, 8]);
+    let t = texels::to_texels(&mut g, x, (0, 8), "x.texels").unwrap();
+    let lw = gemm::linear_weight(&mut g, "w", &[0.0; 32], 4, 8, None).unwrap();
+    let err = gemm::linear(&mut g, t, &lw, gemm::Epilogue::default(), "fc")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("x.texels") && err.contains("Linear"), "{err}");
 }
 
 /// The CPU reference of a 3×3, stride-1, same-padded conv of `x` with a bias.

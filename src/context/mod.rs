@@ -12,8 +12,8 @@ mod profile;
 pub use compile::{compile_cost, compile_once, compiles_once, dispatch_once, Compiled};
 
 pub use pipelines::{
-    build as build_pipeline, pipeline_line, tensor_texture, BindingKind, BindingSignature,
-    Pipeline, PipelineCache,
+    build as build_pipeline, pipeline_line, tensor_texture, tensor_texture_descriptor, BindingKind,
+    BindingSignature, Pipeline, PipelineCache,
 };
 pub use profile::KernelProfile;
 

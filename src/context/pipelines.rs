@@ -53,9 +53,22 @@ impl BindingKind {
 pub fn tensor_texture(
     device: &wgpu::Device,
     label: &str,
-    [width, height, layers]: [usize; 3],
+    extent: [usize; 3],
 ) -> (wgpu::Texture, wgpu::TextureView) {
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
+    let texture = device.create_texture(&tensor_texture_descriptor(label, extent));
+    let view = texture.create_view(&wgpu::TextureViewDescriptor {
+        dimension: Some(wgpu::TextureViewDimension::D2Array),
+        ..Default::default()
+    });
+    (texture, view)
+}
+
+/// The descriptor of a [`tensor_texture`], for a caller that creates it with its data.
+pub fn tensor_texture_descriptor(
+    label: &str,
+    [width, height, layers]: [usize; 3],
+) -> wgpu::TextureDescriptor<'_> {
+    wgpu::TextureDescriptor {
         label: Some(label),
         size: wgpu::Extent3d {
             width: width as u32,
@@ -71,12 +84,7 @@ pub fn tensor_texture(
             | wgpu::TextureUsages::COPY_SRC
             | wgpu::TextureUsages::COPY_DST,
         view_formats: &[],
-    });
-    let view = texture.create_view(&wgpu::TextureViewDescriptor {
-        dimension: Some(wgpu::TextureViewDimension::D2Array),
-        ..Default::default()
-    });
-    (texture, view)
+    }
 }
 
 /// The bindings of a kernel: `(@binding number in group 0, use)`, in binding order. Numbers may

@@ -797,6 +797,13 @@ pub fn linear_as(
     label: &str,
 ) -> Result<TensorId> {
     let Epilogue { act, residual } = epilogue;
+    if g.info(a).in_texture() {
+        // The texture read (`A_TEXTURE`) addresses a conv's pixels, not a matrix's rows.
+        return Err(Error::Shape(format!(
+            "{label}: input '{}' is held in a texture; a Linear layer reads a buffer",
+            g.info(a).name
+        )));
+    }
     let shape = g.shape(a).to_vec();
     let k = *shape.last().unwrap_or(&0);
     if k != w.k {

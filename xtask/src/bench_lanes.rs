@@ -321,30 +321,17 @@ fn time_block(
     Ok((first, per, dcirnet::cpu::max_rel_error(&got, &want)))
 }
 
-/// A sampled rgba32float 2-D texture of `width × height × layers` texels filled with `data`
-/// (layer-major, rows in order).
+/// An rgba32float 2-D array texture of `width × height × layers` texels filled with `data`
+/// (layer-major, rows in order), made as the graph makes a texture-held tensor's.
 pub(crate) fn rgba32f_texture(
     ctx: &GpuContext,
     label: &str,
     data: &[f32],
-    [width, height, layers]: [usize; 3],
+    extent: [usize; 3],
 ) -> wgpu::Texture {
     ctx.device().create_texture_with_data(
         ctx.queue(),
-        &wgpu::TextureDescriptor {
-            label: Some(label),
-            size: wgpu::Extent3d {
-                width: width as u32,
-                height: height as u32,
-                depth_or_array_layers: layers as u32,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        },
+        &dcirnet::context::tensor_texture_descriptor(label, extent),
         wgpu::util::TextureDataOrder::LayerMajor,
         bytemuck::cast_slice(data),
     )
