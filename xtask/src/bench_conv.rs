@@ -45,7 +45,13 @@ enum Case {
         mode: CatMode,
     },
     /// A plain GEMM.
-    Gemm { m: usize, k: usize, n: usize },
+    /// A Linear layer with activation `act` (GELU: an MLP's fc1).
+    Gemm {
+        m: usize,
+        k: usize,
+        n: usize,
+        act: Act,
+    },
 }
 
 impl Case {
@@ -93,7 +99,10 @@ impl Case {
                 cout,
                 mode,
             } => format!("cat{levels}x{c}->{cout} @{h}x{w} {mode:?}"),
-            Case::Gemm { m, k, n } => format!("gemm {m}x{k}x{n}"),
+            Case::Gemm { m, k, n, act } => match act {
+                Act::None => format!("gemm {m}x{k}x{n}"),
+                act => format!("gemm {m}x{k}x{n} {act:?}"),
+            },
         }
     }
 
@@ -178,11 +187,11 @@ impl Case {
                     out = conv::conv2d(&mut g, cat, &cw, spec, "conv").map_err(e)?;
                 }
             }
-            Case::Gemm { m, k, n } => {
+            Case::Gemm { m, k, n, act } => {
                 let a = g.input("a", &[m, k]);
                 let lw =
                     gemm::linear_weight(&mut g, "w", &random(n * k, rng), n, k, None).map_err(e)?;
-                out = gemm::linear(&mut g, a, &lw, gemm::Epilogue::default(), "gemm").map_err(e)?;
+                out = gemm::linear(&mut g, a, &lw, gemm::Epilogue::act(act), "gemm").map_err(e)?;
                 inputs.push(a);
             }
         }
@@ -226,15 +235,43 @@ fn cases(quick: bool) -> Vec<Case> {
         Case::conv(224, 224, 64, 24, 3),
         // The fusion gates' single convs (tiny, stage 0 at 240x320).
         Case::conv(60, 80, 64, 6, 7),
+        // A tiny Swin stage 0 MLP at 240x320 (4800 tokens, C 32): fc1 with its GELU, with a
+        // ReLU and with no epilogue (what the epilogue costs), fc2.
+        Case::Gemm {
+            m: 4800,
+            k: 32,
+            n: 128,
+            act: Act::Gelu,
+        },
+        Case::Gemm {
+            m: 4800,
+            k: 32,
+            n: 128,
+            act: Act::Relu,
+        },
+        Case::Gemm {
+            m: 4800,
+            k: 32,
+            n: 128,
+            act: Act::None,
+        },
+        Case::Gemm {
+            m: 4800,
+            k: 128,
+            n: 32,
+            act: Act::None,
+        },
         Case::Gemm {
             m: 3136,
             k: 576,
             n: 64,
+            act: Act::None,
         },
         Case::Gemm {
             m: 3136,
             k: 2304,
             n: 64,
+            act: Act::None,
         },
     ];
     if !quick {
@@ -280,6 +317,7 @@ fn big_cases() -> Vec<Case> {
             m: 3136,
             k: 4608,
             n: 512,
+            act: Act::None,
         },
         Case::conv(56, 56, 2048, 512, 3),
         Case::cat(56, 56, 512, 4, 512, CatMode::Materialise),
@@ -290,6 +328,7 @@ fn big_cases() -> Vec<Case> {
             m: 1024,
             k: 1024,
             n: 1024,
+            act: Act::None,
         },
     ]
 }

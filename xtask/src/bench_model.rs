@@ -15,7 +15,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const USAGE: &str = "bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] \
-[--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start]";
+[--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start] [--nodes N]";
 
 /// The weights each configuration is benchmarked with: the committed tiny test model and the
 /// paper-configuration weights that `cargo xtask parity` writes.
@@ -63,6 +63,8 @@ pub(crate) struct EngineRow {
     pub paired_ratio: Option<timing::Spread>,
     /// With a probe: the [`node_classes`] table.
     pub classes: Vec<ClassRow>,
+    /// With a probe: the same for every node alone, slowest first.
+    pub nodes: Vec<ClassRow>,
 }
 
 /// Timed passes per class table: each takes about a frame and a GEMM sample.
@@ -110,20 +112,20 @@ const CLASSES: &[(&str, ClassFilter)] = &[
 /// One row of the class table: median GPU seconds over the passes, FLOPs, and the pass's
 /// GFLOP/s over the mean of the 1024³ GEMM samples either side of it.
 pub(crate) struct ClassRow {
-    pub name: &'static str,
+    pub name: String,
     pub seconds: f64,
     pub flops: u64,
     pub paired_ratio: timing::Spread,
 }
 
 /// Times every node `passes` times with a GEMM sample before the first and after every pass, and
-/// sums the nodes per [`CLASSES`] row.
+/// sums the nodes per [`CLASSES`] row; returns those rows and one row per node, slowest first.
 fn node_classes(
     ctx: &GpuContext,
     graph: &PreparedGraph,
     probe: &CeilingProbe,
     passes: usize,
-) -> Result<Vec<ClassRow>, String> {
+) -> Result<(Vec<ClassRow>, Vec<ClassRow>), String> {
     let t = Instant::now();
     let mut times = vec![timing::time_nodes(ctx, graph).map_err(|e| e.to_string())?];
     // Each GEMM sample as long as a timed pass (the first pass only measures that).
@@ -134,30 +136,41 @@ fn node_classes(
         gemm.push(probe.sample(ctx, window)?);
     }
     times.remove(0);
-    Ok(CLASSES
+    let row = |name: String, nodes: &[usize]| {
+        let flops: u64 = nodes.iter().map(|&i| graph.nodes()[i].flops).sum();
+        let per_pass: Vec<f64> = times
+            .iter()
+            .map(|t| nodes.iter().map(|&i| t[i]).sum())
+            .collect();
+        let ratios: Vec<f64> = per_pass
+            .iter()
+            .zip(gemm.windows(2))
+            .map(|(t, g)| flops as f64 / t / 1e9 / (0.5 * (g[0] + g[1])))
+            .collect();
+        ClassRow {
+            name,
+            seconds: timing::median(&per_pass),
+            flops,
+            paired_ratio: timing::Spread::of(&ratios),
+        }
+    };
+    let classes = CLASSES
         .iter()
         .map(|&(name, keep)| {
             let nodes: Vec<usize> = (0..graph.nodes().len())
                 .filter(|&i| keep(&graph.nodes()[i]))
                 .collect();
-            let flops: u64 = nodes.iter().map(|&i| graph.nodes()[i].flops).sum();
-            let per_pass: Vec<f64> = times
-                .iter()
-                .map(|t| nodes.iter().map(|&i| t[i]).sum())
-                .collect();
-            let ratios: Vec<f64> = per_pass
-                .iter()
-                .zip(gemm.windows(2))
-                .map(|(t, g)| flops as f64 / t / 1e9 / (0.5 * (g[0] + g[1])))
-                .collect();
-            ClassRow {
-                name,
-                seconds: timing::median(&per_pass),
-                flops,
-                paired_ratio: timing::Spread::of(&ratios),
-            }
+            row(name.to_string(), &nodes)
         })
-        .collect())
+        .collect();
+    let mut nodes: Vec<ClassRow> = graph
+        .nodes()
+        .iter()
+        .enumerate()
+        .map(|(i, n)| row(n.label.clone(), &[i]))
+        .collect();
+    nodes.sort_by(|a, b| b.seconds.total_cmp(&a.seconds));
+    Ok((classes, nodes))
 }
 
 pub(crate) fn bench_engine(
@@ -214,9 +227,9 @@ pub(crate) fn bench_engine(
     let warm = timing::Spread::of(&warm);
     let times = timing::time_nodes(ctx, graph).map_err(e)?;
     let stages = crate::stage_totals(graph, &times);
-    let classes = match probe {
+    let (classes, nodes) = match probe {
         Some(p) => node_classes(ctx, graph, p, CLASS_PASSES)?,
-        None => Vec::new(),
+        None => (Vec::new(), Vec::new()),
     };
     Ok(EngineRow {
         build_s,
@@ -232,6 +245,7 @@ pub(crate) fn bench_engine(
         ceiling,
         paired_ratio,
         classes,
+        nodes,
     })
 }
 
@@ -392,6 +406,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .map_err(|_| format!("bad --runs; {USAGE}"))?;
     let torch = !args.iter().any(|a| a == "--no-torch");
     let cold = !args.iter().any(|a| a == "--no-cold-start");
+    let top_nodes: usize = crate::flag(args, "--nodes")
+        .unwrap_or("0")
+        .parse()
+        .map_err(|_| format!("bad --nodes; {USAGE}"))?;
 
     let ctx = GpuContext::new().map_err(e)?;
     println!(
@@ -469,7 +487,15 @@ pub fn run(args: &[String]) -> Result<(), String> {
                     "kind of node (median of passes)", "ms", "GFLOP", "GFLOP/s", "paired (min-max)"
                 );
             }
-            for c in &r.classes {
+            for (i, c) in r
+                .classes
+                .iter()
+                .chain(r.nodes.iter().take(top_nodes))
+                .enumerate()
+            {
+                if i == r.classes.len() {
+                    println!("  the {top_nodes} slowest nodes:");
+                }
                 let p = &c.paired_ratio;
                 println!(
                     "  {:>36} {:>10.2} {:>8.3} {:>9.2} {:>17}",
