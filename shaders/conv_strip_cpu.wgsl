@@ -84,9 +84,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     }
 #endfor
     if (has_epilogue()) {
-        for (var i = 0u; i < count; i++) {
-            for (var j = 0u; j < 4u * ${TN4}u; j += 4u) {
-                finish4(r0 + i, col0 + j);
+        // Column quads outside, as in gemm_cpu.
+        for (var j = 0u; j < 4u * ${TN4}u; j += 4u) {
+            let b = bias4(col0 + j);
+            for (var i = 0u; i < count; i++) {
+                finish4(r0 + i, col0 + j, b);
             }
         }
     }

@@ -86,9 +86,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
     if (has_epilogue()) {
         let rows = min(${TM}u, p.m - row0);
-        for (var i = 0u; i < rows; i++) {
-            for (var j = 0u; j < 16u; j += 4u) {
-                finish4(row0 + i, col0 + j);
+        // Column quads outside, so that each quad's bias is read once for the TM rows.
+        for (var j = 0u; j < 16u; j += 4u) {
+            let b = bias4(col0 + j);
+            for (var i = 0u; i < rows; i++) {
+                finish4(row0 + i, col0 + j, b);
             }
         }
     }

@@ -33,19 +33,20 @@ fn store4(row: u32, col: u32, v: vec4<f32>) {
 #endif
 }
 
-// Applies the epilogue to C[row, col..col + 4] in place, for the columns inside C.
-fn finish4(row: u32, col: u32) {
+// Applies the epilogue to C[row, col..col + 4] in place, for the columns inside C; `b`: their
+// bias (`bias4(col)`).
+fn finish4(row: u32, col: u32, b: vec4<f32>) {
     if (col >= p.n) {
         return;
     }
 #ifdef CVEC4
     let i = (row * p.n + col) / 4u;
-    c[i] = epilogue4(c[i], row, col);
+    c[i] = epilogue4(c[i], b, row, col);
 #else
     let base = row * p.n + col;
     for (var j = 0u; j < 4u; j++) {
         if (col + j < p.n) {
-            c[base + j] = epilogue(c[base + j], row, col + j);
+            c[base + j] = epilogue_b(c[base + j], b[j], row, col + j);
         }
     }
 #endif

@@ -96,10 +96,22 @@ fn activate(x: f32) -> f32 {
     }
 }
 
-fn epilogue(acc: f32, row: u32, col: u32) -> f32 {
+// The bias of columns col..col + 4 (zero without one; a column past N repeats the last), for
+// `epilogue4` and `epilogue_b`: a kernel that finishes several rows of the same columns reads
+// it once for all of them.
+fn bias4(col: u32) -> vec4<f32> {
+    if (p.bias == 0u) {
+        return vec4<f32>(0.0);
+    }
+    let last = p.n - 1u;
+    return vec4<f32>(bias[min(col, last)], bias[min(col + 1u, last)], bias[min(col + 2u, last)], bias[min(col + 3u, last)]);
+}
+
+// The epilogue of output (row, col) whose column's bias is `b`.
+fn epilogue_b(acc: f32, b: f32, row: u32, col: u32) -> f32 {
     var x = acc;
     if (p.bias != 0u) {
-        x += bias[col];
+        x += b;
     }
     x = activate(x);
     if (p.residual != 0u) {
@@ -112,10 +124,19 @@ fn epilogue(acc: f32, row: u32, col: u32) -> f32 {
     return x;
 }
 
-fn epilogue4(acc: vec4<f32>, row: u32, col: u32) -> vec4<f32> {
+fn epilogue(acc: f32, row: u32, col: u32) -> f32 {
+    var b = 0.0;
+    if (p.bias != 0u) {
+        b = bias[col];
+    }
+    return epilogue_b(acc, b, row, col);
+}
+
+// The epilogue of outputs (row, col..col + 4), their columns' bias `b` (from `bias4`).
+fn epilogue4(acc: vec4<f32>, b: vec4<f32>, row: u32, col: u32) -> vec4<f32> {
     var x = acc;
     if (p.bias != 0u) {
-        x += vec4<f32>(bias[col], bias[col + 1u], bias[col + 2u], bias[col + 3u]);
+        x += b;
     }
     x = vec4<f32>(activate(x.x), activate(x.y), activate(x.z), activate(x.w));
     if (p.residual != 0u) {
