@@ -1,6 +1,7 @@
 //! Fused (shifted) window attention of Swin blocks: see `shaders/window_attention.wgsl`. The CPU
-//! profile runs one invocation per query reading K and V directly; the GPU profile one workgroup
-//! per (window, head) with the window's K and V in workgroup memory (`WORKGROUP_KV`).
+//! profile runs one invocation per row of seven queries, reading each key and value once for the
+//! row; the GPU profile one workgroup per (window, head) with the window's K and V in workgroup
+//! memory (`WORKGROUP_KV`).
 
 use crate::context::KernelProfile;
 use crate::error::{Error, Result};
@@ -59,7 +60,7 @@ pub struct WindowAttentionParams {
     pub heads: u32,
     /// Cyclic shift.
     pub shift: u32,
-    /// CPU profile: invocations, windows × heads × window tokens. GPU profile: workgroups,
+    /// CPU profile: invocations, windows × heads × window rows. GPU profile: workgroups,
     /// windows × heads.
     pub total: u32,
 }
@@ -158,7 +159,7 @@ pub fn window_attention(
     let window_heads = grid_.windows() * heads;
     let (total, workgroups) = match profile {
         KernelProfile::Cpu => {
-            let total = window_heads * WINDOW * WINDOW;
+            let total = window_heads * WINDOW;
             (total, groups(total, 64))
         }
         KernelProfile::Gpu => (window_heads, window_heads as u32),
