@@ -1,10 +1,9 @@
 //! `jit KEY...`: the driver's compile time of single kernel variants, e.g.
 //! `MESA_SHADER_CACHE_DISABLE=true cargo xtask jit 'gemm_cpu[AVEC4,BIAS,CVEC4,TM=24]'`.
-//! Each variant is built with the bindings naga finds in it, bound to small zeroed buffers with
-//! zero parameters, and dispatched on one workgroup; the wall time of that first dispatch is the
+//! Each variant is built with the bindings naga finds in it (`KernelKey::reflect`), bound to
+//! small zeroed buffers and textures with zero parameters, and dispatched on one workgroup; the wall time of that first dispatch is the
 //! compile time on drivers that compile at first dispatch (lavapipe).
 
-use dcirnet::context::BindingKind;
 use dcirnet::shader::{Defines, KernelKey};
 use dcirnet::GpuContext;
 use std::time::Instant;
@@ -37,39 +36,13 @@ fn parse_key(s: &str) -> Result<KernelKey, String> {
     Ok(KernelKey::new(shader, d))
 }
 
-/// The bind-group signature of a validated module: its buffer globals in binding order.
-fn signature(module: &naga::Module) -> Vec<(u32, BindingKind)> {
-    let mut sig: Vec<(u32, BindingKind)> = module
-        .global_variables
-        .iter()
-        .filter_map(|(_, g)| {
-            let b = g.binding.as_ref()?;
-            let kind = match g.space {
-                naga::AddressSpace::Uniform => BindingKind::Uniform,
-                naga::AddressSpace::Storage { access } => {
-                    if access.contains(naga::StorageAccess::STORE) {
-                        BindingKind::Write
-                    } else {
-                        BindingKind::Read
-                    }
-                }
-                _ => return None,
-            };
-            Some((b.binding, kind))
-        })
-        .collect();
-    sig.sort();
-    sig
-}
-
 pub fn run(args: &[String]) -> Result<(), String> {
     let ctx = GpuContext::new().map_err(|e| e.to_string())?;
     let device = ctx.device();
     println!("adapter: {}", ctx.adapter_summary());
     for arg in args {
         let key = parse_key(arg)?;
-        let module = key.validate()?;
-        let sig = signature(&module);
+        let sig = key.reflect()?.bindings;
         let t = Instant::now();
         let pipeline = ctx
             .pipelines()
