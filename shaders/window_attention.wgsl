@@ -10,8 +10,8 @@
 // Define HD: head dimension (a multiple of 4), HD4 = HD / 4.
 // Without WORKGROUP_KV (the CPU profile) an invocation computes the seven queries of one row of
 // a (window, head), reading each key and value once for all seven: on lavapipe every vec4 read
-// costs about the same per invocation whatever its address (notes/thin-layers.md), and the reads
-// were most of the time of an invocation per query.
+// costs about the same per invocation whatever its address, and by those costs the 16 vec4s a
+// key were about two-thirds of the time when each query read them itself (notes/thin-layers.md).
 // WORKGROUP_KV (the GPU profile): one workgroup per (window, head), invocation i < 49 computing
 // query i, first copies the window's 49 keys and values (b_k, b_v for padded tokens) into
 // workgroup memory, so that each is read from global memory once instead of once per query.
