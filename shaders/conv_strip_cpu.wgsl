@@ -27,8 +27,12 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let cb = col0 / 4u;
     let kq = p.k / A_LANES;
     let kh = p.ntaps / ${KW}u;
-    // Rows past the image re-read its last row; their results are never stored.
-    let y = i32(min(oy, out_h - 1u)) - i32(p.pad);
+    // Rows past the image return at once: where the image has fewer than 16 rows (the fusion
+    // gates' deeper stages), whole SIMD batches of them then do no work.
+    if (oy >= out_h) {
+        return;
+    }
+    let y = i32(oy) - i32(p.pad);
     let wx = i32(x0) - i32(p.pad);
 #for I in 0..TM
 #for J in 0..TN4
@@ -70,9 +74,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endif
 #endfor
         }
-    }
-    if (oy >= out_h) {
-        return;
     }
     let r0 = oy * p.out_w + x0;
     let count = min(${TM}u, p.out_w - x0);

@@ -234,12 +234,13 @@ fn conv2d_matches_reference_in_both_profiles() {
 /// Narrow stride-1 3×3 and 7×7 convs, which the CPU profile runs as strip convs
 /// (`gemm::StripConv`): the refinement's N = 3, 8 and 24, the fusion gates' 7×7 N = 6 and Ns
 /// that are no multiple of 4, vec4 and scalar channels, pads from 0 to 3, maps whose width and
-/// height leave the last strip and the last group of 16 rows partly outside the image, every
-/// epilogue.
+/// height leave the last strip and the last group of 16 rows partly outside the image (or have
+/// fewer than 16 rows), every epilogue.
 #[test]
 fn narrow_conv_matches_reference_in_both_profiles() {
     for profile in KernelProfile::ALL {
         let mut r = rng(1400 + profile as u64);
+        let small = (size(&mut r, 4, 15), size(&mut r, 4, 15));
         let mut case = |k, cin, cout, pad, act, residual: bool| ConvCase {
             h: size(&mut r, 17, 40),
             w: size(&mut r, 17, 53),
@@ -261,6 +262,13 @@ fn narrow_conv_matches_reference_in_both_profiles() {
             case(3, 64, 1, 1, Act::Relu, false),
             case(7, 64, 6, 3, Act::Silu, false),
             case(7, 9, 3, 2, Act::None, true),
+            // Fewer than 16 rows (the fusion gates' deepest stage is 8x10): whole SIMD batches
+            // of a workgroup's rows lie past the image.
+            ConvCase {
+                h: small.0,
+                w: small.1,
+                ..case(7, 32, 6, 3, Act::Relu, false)
+            },
         ];
         for (i, case) in cases.iter().enumerate() {
             let shaders = check_conv(profile, case, 1500 + i as u64);

@@ -233,8 +233,11 @@ fn cases(quick: bool) -> Vec<Case> {
         Case::conv(224, 224, 16, 24, 3),
         Case::conv(224, 224, 64, 3, 3),
         Case::conv(224, 224, 64, 24, 3),
-        // The fusion gates' single convs (tiny, stage 0 at 240x320).
+        // The fusion gates' single convs (tiny, stages 0 to 3 at 240x320).
         Case::conv(60, 80, 64, 6, 7),
+        Case::conv(30, 40, 128, 6, 7),
+        Case::conv(15, 20, 256, 6, 7),
+        Case::conv(8, 10, 512, 6, 7),
         // A tiny Swin stage 0 MLP at 240x320 (4800 tokens, C 32): fc1 with its GELU, with a
         // ReLU and with no epilogue (what the epilogue costs), fc2.
         Case::Gemm {
