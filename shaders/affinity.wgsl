@@ -4,12 +4,14 @@
 // weights of the local kernel (tap (dy + r)·k + (dx + r)). They are stored four taps a texel in
 // layers layer0.. of the packed kernels (a texture-held tensor, `Layout::Texture`), the last
 // texel's taps past k² zero. One invocation per pixel; sums in channel order.
+// Unrolled for one kernel size, so that each raw weight is read once and kept in a register
+// (a loop over a private array or a second pass of reads cost more on lavapipe,
+// notes/thin-layers.md). Defines: N = k² − 1, HALF = N / 2 (the centre tap), TAPS = k²,
+// KQ = ceil(k² / 4) (texels), TAPS4 = 4·KQ.
 #import grid
 
 struct Params {
     npix: u32,
-    // k² − 1
-    n: u32,
     x_stride: u32,
     x_off: u32,
     // The map's width.
@@ -17,6 +19,7 @@ struct Params {
     layer0: u32,
     _pad0: u32,
     _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -30,33 +33,32 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         return;
     }
     let xb = i * p.x_stride + p.x_off;
+#for J in 0..N
+    let a${J} = a[xb + ${J}u];
+#endfor
     var l1 = 0.0;
-    for (var j = 0u; j < p.n; j++) {
-        l1 += abs(a[xb + j]);
-    }
+#for J in 0..N
+    l1 += abs(a${J});
+#endfor
     let d = l1 + 1e-6;
-    // Taps in order, so Σ runs in channel order; the centre's texel waits for the whole Σ.
-    let half = p.n / 2u;
-    let xy = vec2<u32>(i % p.w, i / p.w);
     var sum = 0.0;
-    var centre = vec4<f32>(0.0);
-    for (var q = 0u; q * 4u < p.n + 1u; q++) {
-        var texel = vec4<f32>(0.0);
-        for (var c = 0u; c < 4u; c++) {
-            let t = q * 4u + c;
-            // Tap t: raw weight t before the centre, t − 1 after it.
-            if (t != half && t <= p.n) {
-                let v = a[xb + select(t, t - 1u, t > half)] / d;
-                sum += v;
-                texel[c] = v;
-            }
-        }
-        if (q == half / 4u) {
-            centre = texel;
-        } else {
-            textureStore(kern, xy, p.layer0 + q, texel);
-        }
-    }
-    centre[half % 4u] = 1.0 - sum;
-    textureStore(kern, xy, p.layer0 + half / 4u, centre);
+#for J in 0..N
+    let v${J} = a${J} / d;
+    sum += v${J};
+#endfor
+    // Tap t: weight t before the centre, t − 1 after it.
+#for T in 0..HALF
+    let w${T} = v${T};
+#endfor
+    let w${HALF} = 1.0 - sum;
+#for J in HALF..N
+    let w${J+1} = v${J};
+#endfor
+#for T in TAPS..TAPS4
+    let w${T} = 0.0;
+#endfor
+    let xy = vec2<u32>(i % p.w, i / p.w);
+#for Q in 0..KQ
+    textureStore(kern, xy, p.layer0 + ${Q}u, vec4<f32>(w${4*Q}, w${4*Q+1}, w${4*Q+2}, w${4*Q+3}));
+#endfor
 }

@@ -35,8 +35,6 @@ impl Kernels {
 pub struct AffinityParams {
     /// Pixels.
     pub npix: u32,
-    /// Raw weights of the head: k² − 1.
-    pub n: u32,
     /// Pixel stride of the head's tensor, in floats.
     pub x_stride: u32,
     /// The head's first channel.
@@ -46,7 +44,7 @@ pub struct AffinityParams {
     /// The kernel's first layer in the packed kernels ([`Kernels::offset`] / 4).
     pub layer0: u32,
     /// Keeps the block a multiple of 16 bytes.
-    pub _pad: [u32; 2],
+    pub _pad: [u32; 3],
 }
 
 /// The bindings of `shaders/affinity.wgsl`.
@@ -94,8 +92,16 @@ pub mod propagate_slot {
     pub const MIXED: Slot = Slot::write(7);
 }
 
-fn affinity_key() -> KernelKey {
-    KernelKey::new("affinity", Defines::new())
+/// The affinity normalisation of a `k`×`k` kernel (unrolled over its k² − 1 raw weights).
+fn affinity_key(k: usize) -> KernelKey {
+    let (taps, kq) = (k * k, (k * k).div_ceil(4));
+    let mut d = Defines::new();
+    d.set("N", (taps - 1) as u32)
+        .set("HALF", ((taps - 1) / 2) as u32)
+        .set("TAPS", taps as u32)
+        .set("KQ", kq as u32)
+        .set("TAPS4", (4 * kq) as u32);
+    KernelKey::new("affinity", d)
 }
 
 /// Pixels per invocation of the propagation steps (CPU profile).
@@ -148,10 +154,15 @@ fn propagate_interface(init: bool) -> KernelInterface {
 
 /// Every variant, for validation (the paper's kernel sizes 3, 5, 7 and one other set).
 pub fn variants() -> Vec<KernelVariant> {
-    let mut v = vec![KernelVariant {
-        key: affinity_key(),
-        interface: KernelInterface::new::<AffinityParams>(&[affinity_slot::A, affinity_slot::KERN]),
-    }];
+    let mut v: Vec<KernelVariant> = [3, 5, 7]
+        .map(|k| KernelVariant {
+            key: affinity_key(k),
+            interface: KernelInterface::new::<AffinityParams>(&[
+                affinity_slot::A,
+                affinity_slot::KERN,
+            ]),
+        })
+        .into();
     for ks in [[3, 5, 7], [3, 3, 5]] {
         v.push(KernelVariant {
             key: propagate_key(KernelProfile::Cpu, ks, true),
@@ -220,15 +231,14 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
     for (j, hd) in heads.iter().enumerate() {
         let c = g.shape(hd.tensor)[2];
         ds.push(
-            Dispatch::new(affinity_key(), grid(groups(n, 256)))
+            Dispatch::new(affinity_key(ks[j]), grid(groups(n, 256)))
                 .params(&AffinityParams {
                     npix: n as u32,
-                    n: hd.count as u32,
                     x_stride: c as u32,
                     x_off: hd.offset as u32,
                     w: w as u32,
                     layer0: (Kernels::offset(ks, j) / 4) as u32,
-                    _pad: [0; 2],
+                    _pad: [0; 3],
                 })
                 .bind(affinity_slot::A, hd.tensor)
                 .bind(affinity_slot::KERN, out),

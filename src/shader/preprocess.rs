@@ -7,7 +7,8 @@
 //!   `A` and `B` are integers or valued defines; loops nest.
 //!
 //! Anywhere in a line, `${NAME}` is replaced by the value of a valued define or loop variable,
-//! and `${A+B}` by the sum of such values or integers (a sliding window's `${I+X}`).
+//! and `${A+B}` by the sum of such values or integers (a sliding window's `${I+X}`), each term
+//! a value or a product of values (`${4*Q+1}`: component 1 of quad Q).
 //! Unrolling by the preprocessor keeps register-blocked kernels in registers: the software
 //! rasterisers we target do not reliably unroll loops over accumulator arrays.
 
@@ -97,12 +98,16 @@ fn substitute(line: &str, values: &HashMap<String, i64>) -> Result<String, Strin
         let name = &after[..end];
         let mut v = 0i64;
         for term in name.split('+') {
-            v += term.trim().parse::<i64>().or_else(|_| {
-                values
-                    .get(term.trim())
-                    .copied()
-                    .ok_or_else(|| format!("'${{{name}}}' names no define or loop variable"))
-            })?;
+            let mut product = 1i64;
+            for factor in term.split('*') {
+                product *= factor.trim().parse::<i64>().or_else(|_| {
+                    values
+                        .get(factor.trim())
+                        .copied()
+                        .ok_or_else(|| format!("'${{{name}}}' names no define or loop variable"))
+                })?;
+            }
+            v += product;
         }
         out.push_str(&v.to_string());
         rest = &after[end + 1..];
@@ -204,6 +209,12 @@ mod tests {
             &d,
         );
         assert_eq!(sums.unwrap(), "w3 w1\nw4 w2\n");
+        let products = preprocess(
+            "#for Q in 1..3\nw${4*Q+N*2} ${Q * Q}\n#endfor",
+            &no_snippets,
+            &d,
+        );
+        assert_eq!(products.unwrap(), "w10 1\nw14 4\n");
     }
 
     #[test]
@@ -218,6 +229,9 @@ mod tests {
         assert!(preprocess("${1+Q}", &no_snippets, &d)
             .unwrap_err()
             .contains("1+Q"));
+        assert!(preprocess("${2*Q}", &no_snippets, &d)
+            .unwrap_err()
+            .contains("2*Q"));
         assert!(preprocess("#endif", &no_snippets, &d).is_err());
     }
 }
