@@ -1,13 +1,12 @@
-// Resampling of channels-last maps [h, w, C]: bilinear resize (F.interpolate, mode 'bilinear',
-// align_corners=False, explicit output size: src = max((dst + 0.5)·in/out − 0.5, 0),
-// i0 = floor(src), i1 = min(i0 + 1, in − 1)) or, with POOL, adaptive average pooling with
-// PyTorch's bin edges [floor(o·in/out), ceil((o + 1)·in/out)).
+// Resampling of channels-last maps [h, w, C]: bilinear resize (snippet bilinear) or, with POOL,
+// adaptive average pooling with PyTorch's bin edges [floor(o·in/out), ceil((o + 1)·in/out)).
 // The input's channels x_off..x_off+nch of pixel stride x_stride are read; the output's channels
 // y_off..y_off+nch of pixel stride y_stride are written (a slice of a concatenation); output
 // channels at or past in_c (of the nch) are written as zero (channel padding).
 // ADD: a tensor of the output's shape is added (the UPerNet top-down path L + resize(L')).
 // VEC4: channels handled four at a time (nch, in_c, strides and offsets multiples of 4).
 #import grid
+#import bilinear
 
 struct Params {
     in_h: u32,
@@ -62,17 +61,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
         v = v / f32((y1 - y0) * (x1 - x0));
 #else
-        let sy = max((f32(oy) + 0.5) * p.scale_y - 0.5, 0.0);
-        let sx = max((f32(ox) + 0.5) * p.scale_x - 0.5, 0.0);
-        let y0 = min(u32(sy), p.in_h - 1u);
-        let x0 = min(u32(sx), p.in_w - 1u);
-        let y1 = min(y0 + 1u, p.in_h - 1u);
-        let x1 = min(x0 + 1u, p.in_w - 1u);
-        let ly = sy - f32(y0);
-        let lx = sx - f32(x0);
-        let top = (1.0 - lx) * at(y0, x0, q) + lx * at(y0, x1, q);
-        let bottom = (1.0 - lx) * at(y1, x0, q) + lx * at(y1, x1, q);
-        v = (1.0 - ly) * top + ly * bottom;
+        let b = bilinear(oy, ox, p.in_h, p.in_w, p.scale_y, p.scale_x);
+        let top = (1.0 - b.lx) * at(b.y0, b.x0, q) + b.lx * at(b.y0, b.x1, q);
+        let bottom = (1.0 - b.lx) * at(b.y1, b.x0, q) + b.lx * at(b.y1, b.x1, q);
+        v = (1.0 - b.ly) * top + b.ly * bottom;
 #endif
     }
     let o = (pix * p.y_stride + p.y_off) / LANES + q;

@@ -625,6 +625,63 @@ fn resize_pool_and_concat_match_reference() {
     assert_eq!(bins, [(0, 1), (0, 2), (1, 2), (2, 3), (2, 4), (3, 4)]);
 }
 
+/// The concatenation written straight into texels (`texels::concat`): up to four maps, some of
+/// the grid's size (copied), some smaller or larger (resized), channel counts that split a texel
+/// between maps, zero channels after the last; the output poisoned first. Then the limits.
+#[test]
+fn texel_concat_matches_reference() {
+    let profile = KernelProfile::Cpu;
+    let mut r = rng(1350);
+    for maps in 1..=texels::CONCAT_MAPS {
+        let (h, w) = (size(&mut r, 3, 21), size(&mut r, 3, 25));
+        let mut ins = Vec::new();
+        for m in 0..maps {
+            let (mh, mw) = match m {
+                0 => (size(&mut r, 1, h), size(&mut r, 1, w)),
+                1 => (size(&mut r, h, 2 * h), size(&mut r, 1, 2 * w)),
+                _ => (h, w),
+            };
+            let c = match m {
+                0 => 4 * size(&mut r, 1, 3),
+                _ => size(&mut r, 1, 5),
+            };
+            ins.push(random_map(&mut r, mh, mw, c));
+        }
+        let mut g = Graph::new(profile);
+        let ts: Vec<TensorId> = ins
+            .iter()
+            .enumerate()
+            .map(|(i, m)| g.input(&format!("m{i}"), &[m.h, m.w, m.c]))
+            .collect();
+        let cat = texels::concat(&mut g, &ts, (h, w), "cat").unwrap();
+        let real: usize = ins.iter().map(|m| m.c).sum();
+        let total = real.next_multiple_of(4);
+        assert_eq!(g.shape(cat), [h, w, total]);
+        assert!(g.info(cat).in_texture());
+        g.mark_output(cat);
+        let data: Vec<(TensorId, &[f32])> = ts
+            .iter()
+            .zip(&ins)
+            .map(|(&t, m)| (t, &m.data[..]))
+            .collect();
+        let got = run_poisoned(profile, &g, &data, &[cat]);
+        let resized: Vec<Map> = ins.iter().map(|m| cpu::resize::bilinear(m, h, w)).collect();
+        let zeros = Map::new(h, w, total - real, vec![0.0; h * w * (total - real)]);
+        let mut parts: Vec<&Map> = resized.iter().collect();
+        parts.push(&zeros);
+        let want = cpu::conv::concat(&parts);
+        let shapes: Vec<_> = ins.iter().map(|m| (m.h, m.w, m.c)).collect();
+        assert_close(&got[0], &want.data, TOL, &format!("{shapes:?} -> {h}x{w}"));
+    }
+    let mut g = Graph::new(profile);
+    let x = g.input("x", &[4, 4, 2]);
+    let err = texels::concat(&mut g, &[x; 5], (4, 4), "cat5")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("cat5") && err.contains("5 maps"), "{err}");
+    assert!(texels::concat(&mut g, &[], (4, 4), "none").is_err());
+}
+
 #[test]
 fn depthwise_matches_reference() {
     use dcirnet::ops::depthwise;

@@ -188,13 +188,7 @@ fn neck(
     // cat[up(r), rgb, D0, raw] materialised (channels padded to a multiple of 4): measured
     // faster here than reading up(r) through the resampling A-read next to a packed
     // [rgb, D0, raw] map (notes/kernels-heads.md).
-    let cat = resize::concat(
-        g,
-        &[r, rgb, d0, raw],
-        (h, w),
-        4,
-        &format!("{PREFIX}.neck_cat"),
-    )?;
+    let cat = concat_for_conv(g, &[r, rgb, d0, raw], (h, w), &format!("{PREFIX}.neck_cat"))?;
     let fuse = &rw.neck_fuse;
     let segs = [Segment {
         cin: fuse.shape[1],
@@ -203,9 +197,24 @@ fn neck(
     let wf = convs::packed_conv(g, store, &fuse.name, fuse.shape, true, &segs, 1, || {
         convs::params(store, fuse)
     })?;
-    let input = read_by_texels(g, cat.into(), &format!("{PREFIX}.neck_cat.texels"))?;
     let relu3 = ConvSpec::same(3, Act::Relu);
-    conv::conv2d_cat(g, &[input], None, &wf, relu3, &fuse.module)
+    conv::conv2d_cat(g, &[cat.into()], None, &wf, relu3, &fuse.module)
+}
+
+/// The channel concatenation of `maps` resized to `size`, zero-padded to channel quads, for a
+/// conv to read: in the CPU profile written straight into a texture-held tensor (as
+/// [`read_by_texels`] would move it, without the buffer in between), elsewhere in a buffer.
+fn concat_for_conv(
+    g: &mut Graph,
+    maps: &[TensorId],
+    size: (usize, usize),
+    label: &str,
+) -> Result<TensorId> {
+    if g.profile() == KernelProfile::Cpu {
+        texels::concat(g, maps, size, label)
+    } else {
+        resize::concat(g, maps, size, 4, label)
+    }
 }
 
 /// The five heads' first layers reading G (weight3x3, weight5x5, weight7x7, convmask, convck),
@@ -353,7 +362,7 @@ fn step_blend(
     [d0, m, l]: [TensorId; 3],
     (h, w): (usize, usize),
 ) -> Result<(TensorId, TensorId)> {
-    let hs = resize::concat(g, &[d0, m, l], (h, w), 4, &format!("{PREFIX}.cspn.hs"))?;
+    let hs = concat_for_conv(g, &[d0, m, l], (h, w), &format!("{PREFIX}.cspn.hs"))?;
     let first = &convct.first;
     let cr = match gmap.channels {
         Some((_, count)) => count,
