@@ -10,12 +10,32 @@
 // kw = KW, stride 1, the grid
 // `in_h × in_w`, `m / out_w` output rows). Grid: x over strips of a row, y over groups of 16
 // rows, z over blocks of 4·TN4 columns.
-// Flags: AVEC4 (the channels read as vec4), CVEC4. Defines: TM, TN4, KW (the kernel width, 3
-// or 7), WIN (TM + KW − 1).
+// Flags: AVEC4 (the channels read as vec4), CVEC4, C3 (with TN4 = 1: C's 4th column is padding
+// whose weights are zero, so the accumulators are vec3 and it is stored as 0: lavapipe computes a
+// vector one component at a time, so that is 3/4 of the arithmetic). Defines: TM, TN4, KW (the
+// kernel width, 3 or 7), WIN (TM + KW − 1).
 #import epilogue
 #import operands
 #import im2col
 #import cpu_c
+
+#ifdef C3
+alias Acc = vec3<f32>;
+fn cols(v: vec4<f32>) -> Acc {
+    return v.xyz;
+}
+fn quad(v: Acc) -> vec4<f32> {
+    return vec4<f32>(v, 0.0);
+}
+#else
+alias Acc = vec4<f32>;
+fn cols(v: vec4<f32>) -> Acc {
+    return v;
+}
+fn quad(v: Acc) -> vec4<f32> {
+    return v;
+}
+#endif
 
 @compute @workgroup_size(16, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -36,7 +56,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let wx = i32(x0) - i32(p.pad);
 #for I in 0..TM
 #for J in 0..TN4
-    var acc${I}_${J} = vec4<f32>(0.0);
+    var acc${I}_${J} = Acc(0.0);
 #endfor
 #endfor
     for (var ky = 0u; ky < kh; ky++) {
@@ -58,7 +78,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #for I in 0..TM
 #for J in 0..TN4
-            acc${I}_${J} += a${I+X}.x * b${X}_0_${J} + a${I+X}.y * b${X}_1_${J} + a${I+X}.z * b${X}_2_${J} + a${I+X}.w * b${X}_3_${J};
+            acc${I}_${J} += a${I+X}.x * cols(b${X}_0_${J}) + a${I+X}.y * cols(b${X}_1_${J}) + a${I+X}.z * cols(b${X}_2_${J}) + a${I+X}.w * cols(b${X}_3_${J});
 #endfor
 #endfor
 #else
@@ -68,7 +88,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #for I in 0..TM
 #for J in 0..TN4
-            acc${I}_${J} += a${I+X} * b${X}_${J};
+            acc${I}_${J} += a${I+X} * cols(b${X}_${J});
 #endfor
 #endfor
 #endif
@@ -80,7 +100,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #for I in 0..TM
     if (${I}u < count) {
 #for J in 0..TN4
-        store4(r0 + ${I}u, col0 + ${J}u * 4u, acc${I}_${J});
+        store4(r0 + ${I}u, col0 + ${J}u * 4u, quad(acc${I}_${J}));
 #endfor
     }
 #endfor

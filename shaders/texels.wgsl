@@ -8,7 +8,7 @@
 // CONCAT: the channel concatenation of up to four maps x0..x3, each resized to the texture's
 // grid (snippet bilinear; a map of the grid's size is copied), zero channels after the last.
 // A layer's four channels may come from several maps (the refinement's [rgb, D0] quad), which a
-// texel store cannot write apart: each invocation gathers its layer's channels from all maps.
+// texel store cannot write apart: one invocation per pixel gathers every layer in turn.
 #import grid
 
 #ifdef CONCAT
@@ -34,7 +34,8 @@ struct Params {
     w: u32,
     h: u32,
     layers: u32,
-    // Unused entries have c = 0 (their binding is another map's, never read).
+    // Unused entries have c = 0 and start where the last map ends (their binding is another
+    // map's, never read).
     src: array<Source, 4>,
 }
 
@@ -62,19 +63,31 @@ struct Params {
 
 #ifdef CONCAT
 #for I in 0..4
-// Channel k of map I at output pixel (oy, ox).
-fn sample${I}(s: Source, oy: u32, ox: u32, k: u32) -> f32 {
-    if (s.in_h == p.h && s.in_w == p.w) {
-        return x${I}[(oy * p.w + ox) * s.x_stride + k];
-    }
+// Channels of map I at output pixel (oy, ox) into the texels they belong to: `texel` holds the
+// channels of the current layer gathered so far, stored once its four are complete. The loop
+// bounds and the channel positions are the same for every invocation, so that lavapipe branches
+// on them instead of running every map's code for every lane.
+fn gather${I}(s: Source, oy: u32, ox: u32, texel: ptr<function, vec4<f32>>) {
+    let exact = s.in_h == p.h && s.in_w == p.w;
     let b = bilinear(oy, ox, s.in_h, s.in_w, s.scale_y, s.scale_x);
-    let v00 = x${I}[(b.y0 * s.in_w + b.x0) * s.x_stride + k];
-    let v01 = x${I}[(b.y0 * s.in_w + b.x1) * s.x_stride + k];
-    let v10 = x${I}[(b.y1 * s.in_w + b.x0) * s.x_stride + k];
-    let v11 = x${I}[(b.y1 * s.in_w + b.x1) * s.x_stride + k];
-    let top = (1.0 - b.lx) * v00 + b.lx * v01;
-    let bottom = (1.0 - b.lx) * v10 + b.lx * v11;
-    return (1.0 - b.ly) * top + b.ly * bottom;
+    let p00 = select((b.y0 * s.in_w + b.x0) * s.x_stride, (oy * p.w + ox) * s.x_stride, exact);
+    let p01 = (b.y0 * s.in_w + b.x1) * s.x_stride;
+    let p10 = (b.y1 * s.in_w + b.x0) * s.x_stride;
+    let p11 = (b.y1 * s.in_w + b.x1) * s.x_stride;
+    for (var k = 0u; k < s.c; k++) {
+        var v = x${I}[p00 + k];
+        if (!exact) {
+            let top = (1.0 - b.lx) * v + b.lx * x${I}[p01 + k];
+            let bottom = (1.0 - b.lx) * x${I}[p10 + k] + b.lx * x${I}[p11 + k];
+            v = (1.0 - b.ly) * top + b.ly * bottom;
+        }
+        let ch = s.first + k;
+        (*texel)[ch % 4u] = v;
+        if (ch % 4u == 3u) {
+            textureStore(out, vec2<u32>(ox, oy), ch / 4u, *texel);
+            *texel = vec4<f32>(0.0);
+        }
+    }
 }
 #endfor
 #endif
@@ -82,29 +95,28 @@ fn sample${I}(s: Source, oy: u32, ox: u32, k: u32) -> f32 {
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = linear_group(wid, nwg) * 256u + lid.x;
+#ifdef CONCAT
+    if (i >= p.npix) {
+        return;
+    }
+    let oy = i / p.w;
+    let ox = i % p.w;
+    var texel = vec4<f32>(0.0);
+#for I in 0..4
+    gather${I}(p.src[${I}], oy, ox, &texel);
+#endfor
+    // The zero channels after the last map complete the last texel.
+    let real = p.src[3].first + p.src[3].c;
+    if (real % 4u != 0u) {
+        textureStore(out, vec2<u32>(ox, oy), real / 4u, texel);
+    }
+#else
     if (i >= p.npix * p.layers) {
         return;
     }
     let pix = i % p.npix;
     let layer = i / p.npix;
     let xy = vec2<u32>(pix % p.w, pix / p.w);
-#ifdef CONCAT
-    var texel = vec4<f32>(0.0);
-#for I in 0..4
-    {
-        let s = p.src[${I}];
-#for C in 0..4
-        {
-            let ch = 4u * layer + ${C}u;
-            if (ch >= s.first && ch < s.first + s.c) {
-                texel[${C}] = sample${I}(s, xy.y, xy.x, ch - s.first);
-            }
-        }
-#endfor
-    }
-#endfor
-    textureStore(out, xy, layer, texel);
-#else
     textureStore(out, xy, layer, x[pix * p.x_stride + p.x_off + layer]);
 #endif
 }

@@ -284,6 +284,80 @@ fn narrow_conv_matches_reference_in_both_profiles() {
     }
 }
 
+/// Convs of three outputs packed to four channels, as the refinement's convmask, convck and
+/// convct heads are: the CPU profile's strip conv then accumulates three columns (`C3`). The
+/// three channels against the oracle, the fourth is the zero weights' sum (0) plus the residual;
+/// 3×3 and 7×7, vec4 and scalar channels, outputs poisoned first.
+#[test]
+fn three_output_conv_packed_to_four_matches_reference_in_both_profiles() {
+    for profile in KernelProfile::ALL {
+        let mut r = rng(1600 + profile as u64);
+        for (i, (k, cin, residual)) in [(3, 16, false), (3, 9, true), (7, 12, true)]
+            .into_iter()
+            .enumerate()
+        {
+            let (h, w) = (size(&mut r, 5, 37), size(&mut r, 5, 41));
+            let x = random_map(&mut r, h, w, cin);
+            let scale = 1.0 / ((cin * k * k) as f32).sqrt();
+            let weight = values(&mut r, 3 * cin * k * k, scale);
+            let bias = values(&mut r, 3, 0.5);
+            let res = random_map(&mut r, h, w, 4);
+            let mut g = Graph::new(profile);
+            let tx = g.input("x", &[h, w, cin]);
+            let tr = g.input("res", &[h, w, 4]);
+            let p =
+                ConvParams::new("w", &[3, cin, k, k], weight.clone(), Some(bias.clone())).unwrap();
+            let seg = [Segment { cin, padded: cin }];
+            let cw = conv::conv_weight_from(&mut g, "w", &p, &seg, 4).unwrap();
+            assert_eq!((cw.cout, cw.n), (3, 4));
+            let spec = ConvSpec {
+                residual: residual.then_some(tr),
+                ..ConvSpec::same(k, Act::Relu)
+            };
+            let out = conv::conv2d(&mut g, tx, &cw, spec, "conv").unwrap();
+            let keys: Vec<String> = g
+                .nodes()
+                .iter()
+                .flat_map(|n| n.dispatches.iter().map(|d| d.kernel.to_string()))
+                .collect();
+            let c3 = keys
+                .iter()
+                .any(|k| k.contains("conv_strip_cpu") && k.contains("C3"));
+            assert_eq!(c3, profile == KernelProfile::Cpu, "{profile}: {keys:?}");
+            g.mark_output(out);
+            let mut inputs: Vec<(TensorId, &[f32])> = vec![(tx, &x.data)];
+            if residual {
+                inputs.push((tr, &res.data));
+            }
+            let got = run_poisoned(profile, &g, &inputs, &[out]).remove(0);
+            let res3 = slice_channels(&res, 0, 3);
+            let want = cpu::conv::conv2d(
+                &x,
+                &Conv {
+                    weight: &weight,
+                    shape: (3, cin, k, k),
+                    bias: Some(&bias),
+                    bn: None,
+                    stride: 1,
+                    pad: k / 2,
+                    act: Act::Relu,
+                },
+                residual.then_some(&res3.data[..]),
+            );
+            let got_map = Map::new(h, w, 4, got);
+            let case = format!("{profile} case {i}: {h}x{w} {cin}->3 k={k} res={residual}");
+            assert_close(&slice_channels(&got_map, 0, 3).data, &want.data, TOL, &case);
+            let fourth = slice_channels(&got_map, 3, 1).data;
+            let want_fourth = if residual {
+                slice_channels(&res, 3, 1).data
+            } else {
+                vec![0.0; h * w]
+            };
+            assert_eq!(fourth, want_fourth, "{case}: the padding channel");
+        }
+    }
+}
+
 /// Convs reading a texture-held map (the CPU profile's `A_TEXTURE` GEMM, as the refinement's
 /// full-resolution convs read theirs): random sizes, vec4 channels, strides 1 and 2, 3×3, 5×5 and
 /// 1×1 kernels, Ns that are no multiple of 4 or 16 (which a buffer read would give to a strip

@@ -508,7 +508,10 @@ pub fn conv2d_cat(
             AMode::Im2col
         };
         let avec4 = count % 4 == 0 && c % 4 == 0 && off % 4 == 0;
-        let variant = Variant::reading(a, avec4, n % 4 == 0);
+        let variant = Variant {
+            c3: w.cout == 3 && n == 4,
+            ..Variant::reading(a, avec4, n % 4 == 0)
+        };
         let (bias, residual) = if last {
             (w.bias, spec.residual)
         } else {

@@ -68,15 +68,17 @@ impl StripConv {
     }
 
     /// The kernel for a conv `kw` taps wide: A read as vec4 along the channels where `avec4`,
-    /// C written as vec4 where `cvec4`.
-    pub fn key(kw: usize, avec4: bool, cvec4: bool) -> KernelKey {
+    /// C written as vec4 where `cvec4`; where `c3` (with `cvec4`), C's one column quad has three
+    /// real columns ([`Variant::c3`]) and only those are accumulated.
+    pub fn key(kw: usize, avec4: bool, cvec4: bool, c3: bool) -> KernelKey {
         let mut d = Defines::new();
         d.set("TM", Self::TM as u32)
             .set("TN4", (Self::TN / 4) as u32)
             .set("KW", kw as u32)
             .set("WIN", (Self::TM + kw - 1) as u32)
             .flag_if("AVEC4", avec4)
-            .flag_if("CVEC4", cvec4);
+            .flag_if("CVEC4", cvec4)
+            .flag_if("C3", c3 && cvec4);
         KernelKey::new("conv_strip_cpu", d)
     }
 
@@ -355,6 +357,11 @@ pub struct Variant {
     /// A is a texture-held map (CPU profile, with `avec4`: [`Layout::Texture`]), read with
     /// texel fetches.
     pub a_texture: bool,
+    /// C is one column quad of which the 4th column is padding whose weights are zero (a conv
+    /// of 3 outputs, [`crate::ops::conv::ConvWeight`] `n` = 4): a [`StripConv`] accumulates
+    /// three columns and stores 0 in the 4th, which is what its zero weights would sum to.
+    /// Ignored by the GEMM kernels.
+    pub c3: bool,
 }
 
 impl Variant {
@@ -371,6 +378,7 @@ impl Variant {
             a_f16: false,
             c_f16: false,
             a_texture: false,
+            c3: false,
         }
     }
 
@@ -638,7 +646,12 @@ pub fn dispatches(
         let [x, y, _] = workgroups(profile, &variant, m, n);
         let d = if StripConv::applies(profile, variant.a, params) && !variant.a_texture {
             Dispatch::new(
-                StripConv::key(params.kw as usize, variant.avec4, variant.cvec4),
+                StripConv::key(
+                    params.kw as usize,
+                    variant.avec4,
+                    variant.cvec4,
+                    variant.c3 && params.n == 4,
+                ),
                 StripConv::workgroups(params),
             )
         } else {
@@ -718,7 +731,10 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             }
             for kw in StripConv::KW {
                 for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
-                    strips.push(StripConv::key(kw, avec4, cvec4));
+                    strips.push(StripConv::key(kw, avec4, cvec4, false));
+                }
+                for avec4 in [false, true] {
+                    strips.push(StripConv::key(kw, avec4, true, true));
                 }
             }
         }

@@ -176,8 +176,12 @@ pub fn concat(
     }
     let mut src = [ConcatSource::default(); CONCAT_MAPS];
     let mut first = 0;
-    for (s, &m) in src.iter_mut().zip(maps) {
-        let (h, w, c) = g.hwc(m, label)?;
+    for (i, s) in src.iter_mut().enumerate() {
+        // An unused entry: no channels, starting where the last map ends.
+        let (h, w, c) = match maps.get(i) {
+            Some(&m) => g.hwc(m, label)?,
+            None => (out_h, out_w, 0),
+        };
         *s = ConcatSource {
             c: c as u32,
             first: first as u32,
@@ -193,14 +197,13 @@ pub fn concat(
     let total = first.next_multiple_of(4);
     let out = g.tensor(label, &[out_h, out_w, total], Layout::Texture);
     let npix = out_h * out_w;
-    let mut d =
-        Dispatch::new(kernel(true), grid(groups(npix * total / 4, 256))).params(&ConcatParams {
-            npix: npix as u32,
-            w: out_w as u32,
-            h: out_h as u32,
-            layers: (total / 4) as u32,
-            src,
-        });
+    let mut d = Dispatch::new(kernel(true), grid(groups(npix, 256))).params(&ConcatParams {
+        npix: npix as u32,
+        w: out_w as u32,
+        h: out_h as u32,
+        layers: (total / 4) as u32,
+        src,
+    });
     // Unused entries read nothing: bound to the last map.
     for (i, slot) in slot::MAPS.into_iter().enumerate() {
         d = d.bind(slot, maps[i.min(maps.len() - 1)]);
