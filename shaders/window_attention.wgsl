@@ -179,6 +179,11 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     var s${X}: array<f32, 49>;
     var mx${X} = -3.0e38;
 #endfor
+    // b_k and b_v of the head, what padded keys and values are: read once, not per key.
+#for D in 0..HD4
+    let bk${D} = qkv_bias[c4 + hofs + ${D}u];
+    let bv${D} = qkv_bias[2u * c4 + hofs + ${D}u];
+#endfor
     for (var j = 0u; j < 49u; j++) {
         let ky = j / WS;
         let kx = j % WS;
@@ -186,7 +191,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         // A padded key is b_k: the score is then q·b_k, summed in the same order.
         let kb = select(ktok * row4 + c4 + hofs, 0u, ktok == NONE);
 #for D in 0..HD4
-        let k${D} = select(qkv_at(kb + ${D}u), qkv_bias[c4 + hofs + ${D}u], ktok == NONE);
+        let k${D} = select(qkv_at(kb + ${D}u), bk${D}, ktok == NONE);
 #endfor
         let kreg = label(wr + ky, p.hp) * 3u + label(wc + kx, p.wp);
         let rpb_row = ((qy + 6u - ky) * 13u + 6u - kx) * p.heads + head;
@@ -215,7 +220,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let ktok = token_at(wr + j / WS, wc + j % WS);
         let vb = select(ktok * row4 + 2u * c4 + hofs, 0u, ktok == NONE);
 #for D in 0..HD4
-        let v${D} = select(qkv_at(vb + ${D}u), qkv_bias[2u * c4 + hofs + ${D}u], ktok == NONE);
+        let v${D} = select(qkv_at(vb + ${D}u), bv${D}, ktok == NONE);
 #endfor
 #for X in 0..7
         {
