@@ -213,7 +213,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #for X in 0..7
     var sum${X} = 0.0;
 #for D in 0..HD4
-    var o${X}_${D} = vec4<f32>(0.0);
+    var acc${X}_${D} = vec4<f32>(0.0);
 #endfor
 #endfor
     for (var j = 0u; j < 49u; j++) {
@@ -227,7 +227,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
             let e = exp(s${X}[j] - mx${X});
             sum${X} += e;
 #for D in 0..HD4
-            o${X}_${D} += e * v${D};
+            acc${X}_${D} += e * v${D};
 #endfor
         }
 #endfor
@@ -237,7 +237,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         let inv_sum = 1.0 / sum${X};
         let obase = qtok${X} * c4 + hofs;
 #for D in 0..HD4
-        out[obase + ${D}u] = IO4(o${X}_${D} * inv_sum);
+        out[obase + ${D}u] = IO4(acc${X}_${D} * inv_sum);
 #endfor
     }
 #endfor

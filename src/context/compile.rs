@@ -18,7 +18,8 @@ use std::time::{Duration, Instant};
 /// particular unit: the WGSL length, scaled up by the accumulators (`var acc…`) its unrolled body
 /// keeps live, since LLVM's register allocation is what grows with them. On lavapipe, compile
 /// seconds per WGSL kilobyte measured 1.4 for `gemm_cpu` (96 accumulators), 0.66 for the
-/// propagation step (4) and 0.32–0.37 for the strip convs (16) (notes/thin-layers.md).
+/// propagation step (4) and 0.32–0.37 for the strip convs (16) (notes/thin-layers.md); the
+/// window attention's CPU body keeps 56 (its seven queries' outputs, named so for this count).
 pub fn compile_cost(wgsl: &str) -> usize {
     let accumulators = wgsl.matches("var acc").count();
     wgsl.len() * (32 + accumulators) / 32
