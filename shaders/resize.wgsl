@@ -61,10 +61,15 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
         }
         v = v / f32((y1 - y0) * (x1 - x0));
 #else
-        let b = bilinear(oy, ox, p.in_h, p.in_w, p.scale_y, p.scale_x);
-        let top = (1.0 - b.lx) * at(b.y0, b.x0, q) + b.lx * at(b.y0, b.x1, q);
-        let bottom = (1.0 - b.lx) * at(b.y1, b.x0, q) + b.lx * at(b.y1, b.x1, q);
-        v = (1.0 - b.ly) * top + b.ly * bottom;
+        if (p.in_h == p.out_h && p.in_w == p.out_w) {
+            // The same size: a copy (the concatenations' full-size maps), one read, not four.
+            v = at(oy, ox, q);
+        } else {
+            let b = bilinear(oy, ox, p.in_h, p.in_w, p.scale_y, p.scale_x);
+            let top = (1.0 - b.lx) * at(b.y0, b.x0, q) + b.lx * at(b.y0, b.x1, q);
+            let bottom = (1.0 - b.lx) * at(b.y1, b.x0, q) + b.lx * at(b.y1, b.x1, q);
+            v = (1.0 - b.ly) * top + b.ly * bottom;
+        }
 #endif
     }
     let o = (pix * p.y_stride + p.y_off) / LANES + q;
