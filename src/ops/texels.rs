@@ -24,7 +24,7 @@ pub struct TexelsParams {
     pub _pad: [u32; 3],
 }
 
-/// One map of a [`concat`] (`Source` in `shaders/texels.wgsl`).
+/// One map of a [`concat()`] (`Source` in `shaders/texels.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 pub struct ConcatSource {
@@ -46,7 +46,7 @@ pub struct ConcatSource {
     pub scale_x: f32,
 }
 
-/// The most maps one [`concat`] takes.
+/// The most maps one [`concat()`] takes.
 pub const CONCAT_MAPS: usize = 4;
 
 /// The uniform block of `shaders/texels.wgsl` with `CONCAT` (`Params`).
