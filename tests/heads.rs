@@ -46,9 +46,14 @@ struct ConvCase {
     residual: bool,
 }
 
-/// Checks one conv against the CPU oracle; returns the shaders its dispatches ran.
-fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<&'static str> {
+/// Checks one conv against the CPU oracle; returns the kernel variants its dispatches ran.
+fn check_conv(profile: KernelProfile, case: &ConvCase, salt: u64) -> Vec<String> {
     check_conv_reading(profile, case, salt, false)
+}
+
+/// Whether one of `kernels` (variant keys, `shader[defines]`) is of `shader`.
+fn uses(kernels: &[String], shader: &str) -> bool {
+    kernels.iter().any(|k| k.split('[').next() == Some(shader))
 }
 
 /// [`check_conv`], with `texels`: the conv reads channels 4.. of a map 8 channels wider, moved
@@ -58,7 +63,7 @@ fn check_conv_reading(
     case: &ConvCase,
     salt: u64,
     texels: bool,
-) -> Vec<&'static str> {
+) -> Vec<String> {
     let mut r = rng(salt);
     let ConvCase {
         h,
@@ -110,10 +115,10 @@ fn check_conv_reading(
         Some(wide) => slice_channels(wide, margin, cin),
         None => x,
     };
-    let shaders = g
+    let kernels = g
         .nodes()
         .iter()
-        .flat_map(|n| n.dispatches.iter().map(|d| d.kernel.shader))
+        .flat_map(|n| n.dispatches.iter().map(|d| d.kernel.to_string()))
         .collect();
     g.mark_output(out);
     if texels {
@@ -157,7 +162,7 @@ fn check_conv_reading(
             case.bias, case.bn, case.act, case.residual
         ),
     );
-    shaders
+    kernels
 }
 
 fn conv_cases(r: &mut SmallRng) -> Vec<ConvCase> {
@@ -271,15 +276,13 @@ fn narrow_conv_matches_reference_in_both_profiles() {
             },
         ];
         for (i, case) in cases.iter().enumerate() {
-            let shaders = check_conv(profile, case, 1500 + i as u64);
-            let strip = profile == KernelProfile::Cpu;
-            assert_eq!(
-                shaders.contains(&"conv_strip_cpu"),
-                strip,
-                "{profile} {}->{}: {shaders:?}",
-                case.cin,
-                case.cout
-            );
+            let kernels = check_conv(profile, case, 1500 + i as u64);
+            let cpu = profile == KernelProfile::Cpu;
+            let what = format!("{profile} {}->{}: {kernels:?}", case.cin, case.cout);
+            assert_eq!(uses(&kernels, "conv_strip_cpu"), cpu, "{what}");
+            // 3×3 convs whose column quads pair up take the 8-column strip.
+            let wide = cpu && case.k == 3 && case.cout.div_ceil(4).is_multiple_of(2);
+            assert_eq!(kernels.iter().any(|k| k.contains("TN4=2")), wide, "{what}");
         }
     }
 }
@@ -386,10 +389,10 @@ fn conv_from_a_texture_held_map_matches_reference() {
         case(1, 1, 32, 48, Act::None, false),
     ];
     for (i, case) in cases.iter().enumerate() {
-        let shaders = check_conv_reading(KernelProfile::Cpu, case, 1710 + i as u64, true);
+        let kernels = check_conv_reading(KernelProfile::Cpu, case, 1710 + i as u64, true);
         assert!(
-            shaders.contains(&"texels") && shaders.contains(&"gemm_cpu"),
-            "{}->{}: {shaders:?}",
+            uses(&kernels, "texels") && uses(&kernels, "gemm_cpu"),
+            "{}->{}: {kernels:?}",
             case.cin,
             case.cout
         );

@@ -28,9 +28,9 @@ pub const CPU_TEXTURE_TM: usize = 12;
 pub const B_ALIGN: usize = 16;
 
 /// The CPU profile's direct convolution for narrow C (`shaders/conv_strip_cpu.wgsl`): each
-/// invocation owns a strip of [`StripConv::TM`] adjacent output pixels of one image row × 4
-/// channels, so that the taps of a kernel row share the loads of one input window and B is read
-/// at the same address by the whole workgroup. It serves the stride-1 3×3 and 7×7 convs that
+/// invocation owns a strip of [`StripConv::TM`] adjacent output pixels of one image row × 4 or
+/// 8 channels ([`StripConv::columns`]), so that the taps of a kernel row share the loads of one
+/// input window and B is read at the same address by the whole workgroup. It serves the stride-1 3×3 and 7×7 convs that
 /// the GEMM's 16-column blocks would pad most (the refinement's N = 3, 8 and 24, the fusion
 /// gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu` there on lavapipe, no faster at N a
 /// multiple of 16 (notes/thin-layers.md).
@@ -42,8 +42,15 @@ impl StripConv {
     pub const TM: usize = 16;
     /// Kernel widths with a compiled strip kernel (each its own pipeline: the window is unrolled).
     pub const KW: [usize; 2] = [3, 7];
-    /// Columns of C per invocation.
+    /// The narrowest block of C's columns an invocation computes (one vec4).
     pub const TN: usize = 4;
+    /// The kernel widths that also have a strip of [`Self::WIDE_TN`] columns. Not 7: its
+    /// unrolled 7×7 window of two quads compiles for about 21 s against 11
+    /// (notes/thin-layers.md), more than the fusion gates' 7×7 convs would save.
+    pub const WIDE_KW: [usize; 1] = [3];
+    /// The wider block of C's columns: each input window loaded feeds twice the outputs
+    /// (3×3 16 → 24 at 224×224: 44–53 ms in 4-column strips, 36–37 in 8-column ones).
+    pub const WIDE_TN: usize = 8;
 
     /// Whether `profile` runs a GEMM reading A as `a` with `params` (C `params.m × params.n`)
     /// as a strip conv: CPU profile, a conv read directly, stride 1, one of the [`Self::KW`]
@@ -67,28 +74,56 @@ impl StripConv {
             && n.next_multiple_of(Self::TN) < n.next_multiple_of(16)
     }
 
-    /// The kernel for a conv `kw` taps wide: A read as vec4 along the channels where `avec4`,
-    /// C written as vec4 where `cvec4`; where `c3` (with `cvec4`), C's one column quad has three
+    /// The columns of C an invocation computes for `params`: [`Self::WIDE_TN`] where the width
+    /// has such a kernel, C's column quads pair up, and the map has more than one workgroup of
+    /// strips and rows (else the columns are what spreads a small map over the cores: 7×7
+    /// 512 → 6 at 8×10 took 6.6–10.2 ms in two 4-column workgroups, 9.4–13.1 in one of 8),
+    /// else [`Self::TN`].
+    pub fn columns(params: &GemmParams) -> usize {
+        let quads = (params.n as usize).div_ceil(4);
+        let [strips, row_groups] = Self::pixel_groups(params);
+        if Self::WIDE_KW.contains(&(params.kw as usize))
+            && quads.is_multiple_of(2)
+            && strips * row_groups > 1
+        {
+            Self::WIDE_TN
+        } else {
+            Self::TN
+        }
+    }
+
+    /// The kernel for a conv `kw` taps wide computing `tn` columns of C per invocation
+    /// ([`Self::columns`]): A read as vec4 along the channels where `avec4`, C written as vec4
+    /// where `cvec4`; where `c3` (with `cvec4` and 4 columns), C's one column quad has three
     /// real columns ([`Variant::c3`]) and only those are accumulated.
-    pub fn key(kw: usize, avec4: bool, cvec4: bool, c3: bool) -> KernelKey {
+    pub fn key(kw: usize, tn: usize, avec4: bool, cvec4: bool, c3: bool) -> KernelKey {
         let mut d = Defines::new();
         d.set("TM", Self::TM as u32)
-            .set("TN4", (Self::TN / 4) as u32)
+            .set("TN4", (tn / 4) as u32)
             .set("KW", kw as u32)
             .set("WIN", (Self::TM + kw - 1) as u32)
             .flag_if("AVEC4", avec4)
             .flag_if("CVEC4", cvec4)
-            .flag_if("C3", c3 && cvec4);
+            .flag_if("C3", c3 && cvec4 && tn == 4);
         KernelKey::new("conv_strip_cpu", d)
     }
 
-    /// Workgroups: strips of a row × groups of 16 rows × blocks of [`Self::TN`] columns.
-    pub fn workgroups(params: &GemmParams) -> [u32; 3] {
-        let rows = params.m / params.out_w;
+    /// Strips of a row and groups of 16 rows.
+    fn pixel_groups(params: &GemmParams) -> [usize; 2] {
+        let rows = (params.m / params.out_w) as usize;
         [
-            params.out_w.div_ceil(Self::TM as u32),
+            (params.out_w as usize).div_ceil(Self::TM),
             rows.div_ceil(16),
-            params.n.div_ceil(Self::TN as u32),
+        ]
+    }
+
+    /// Workgroups: strips of a row × groups of 16 rows × blocks of [`Self::columns`] columns.
+    pub fn workgroups(params: &GemmParams) -> [u32; 3] {
+        let [strips, row_groups] = Self::pixel_groups(params);
+        [
+            strips as u32,
+            row_groups as u32,
+            params.n.div_ceil(Self::columns(params) as u32),
         ]
     }
 }
@@ -648,6 +683,7 @@ pub fn dispatches(
             Dispatch::new(
                 StripConv::key(
                     params.kw as usize,
+                    StripConv::columns(params),
                     variant.avec4,
                     variant.cvec4,
                     variant.c3 && params.n == 4,
@@ -730,11 +766,18 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
                 });
             }
             for kw in StripConv::KW {
-                for (avec4, cvec4) in [(false, false), (false, true), (true, false), (true, true)] {
-                    strips.push(StripConv::key(kw, avec4, cvec4, false));
+                let wide = StripConv::WIDE_KW
+                    .contains(&kw)
+                    .then_some(StripConv::WIDE_TN);
+                for tn in [Some(StripConv::TN), wide].into_iter().flatten() {
+                    for (avec4, cvec4) in
+                        [(false, false), (false, true), (true, false), (true, true)]
+                    {
+                        strips.push(StripConv::key(kw, tn, avec4, cvec4, false));
+                    }
                 }
                 for avec4 in [false, true] {
-                    strips.push(StripConv::key(kw, avec4, true, true));
+                    strips.push(StripConv::key(kw, StripConv::TN, avec4, true, true));
                 }
             }
         }
