@@ -8,7 +8,8 @@
 //! reports each one as it finishes. The dispatches only write intermediate and output tensors,
 //! which every real run rewrites, so results do not depend on whether a host warmed up. Where the
 //! context can open a second device that compiles beside the first
-//! ([`GpuContext::compile_helper`]), about half of the kernels are compiled there, in parallel.
+//! ([`GpuContext::compile_helper`]), the two compile in parallel, each taking the costliest kernel
+//! left whenever it is free.
 
 use super::PreparedGraph;
 use crate::context::GpuContext;
@@ -16,7 +17,7 @@ use crate::context::GpuContext;
 use crate::context::{compile_cost, compile_once, compiles_once};
 use crate::error::Result;
 #[cfg(not(target_arch = "wasm32"))]
-use std::sync::mpsc;
+use std::sync::{mpsc, Mutex};
 use std::time::Duration;
 use web_time::Instant;
 
@@ -97,8 +98,10 @@ impl PreparedGraph {
         Ok(())
     }
 
-    /// The warm-up with a second device ([`GpuContext::compile_helper`]) compiling about half
-    /// of the kernels on another core; this device then loads those from the driver's cache.
+    /// The warm-up with a second device ([`GpuContext::compile_helper`]) compiling beside this
+    /// one on another core: both take the costliest kernel left ([`compile_cost`]) whenever
+    /// they are free, so that an estimate that is off costs at most one kernel's imbalance;
+    /// this device then loads the helper's kernels from the driver's cache.
     #[cfg(not(target_arch = "wasm32"))]
     fn warm_up_beside<F: FnMut(WarmUpEvent<'_>)>(
         &self,
@@ -108,13 +111,28 @@ impl PreparedGraph {
     ) -> Result<Vec<WarmUpStep>> {
         let firsts = self.first_dispatch_of_each_pipeline();
         let report = &mut Reporter::new(progress, firsts.len());
-        let (mine, theirs) = self.split_for_two(&firsts);
+        // Kernels that bind a host's textures compile here only.
+        let (shareable, mine): (Vec<usize>, Vec<usize>) = firsts
+            .iter()
+            .partition(|&&i| compiles_once(self.dispatch_interface(i).0));
+        let mut left = shareable;
+        left.sort_by_cached_key(|&i| {
+            self.dispatch_kernel(i)
+                .wgsl()
+                .map_or(0, |w| compile_cost(&w))
+        });
+        // What is left, costliest last, and what the helper took (before it compiles each, so
+        // that a kernel it fails or panics on is still known).
+        let left = Mutex::new(left);
+        let taken = Mutex::new(Vec::new());
+        let next = || left.lock().unwrap_or_else(|e| e.into_inner()).pop();
         let here = |i: usize| pollster::block_on(self.dispatch_once(ctx, i));
         let helped = std::thread::scope(|scope| -> Result<Vec<usize>> {
             let (tx, rx) = mpsc::channel::<(usize, Duration)>();
-            let theirs = &theirs;
+            let (next, taken) = (&next, &taken);
             let worker = scope.spawn(move || {
-                for &i in theirs {
+                while let Some(i) = next() {
+                    taken.lock().unwrap_or_else(|e| e.into_inner()).push(i);
                     let start = Instant::now();
                     if self.compile_on(&device, &queue, i).is_err()
                         || tx.send((i, start.elapsed())).is_err()
@@ -135,20 +153,23 @@ impl PreparedGraph {
                     report.done(self.dispatch_kernel(i).to_string(), elapsed);
                 }
             };
-            for &i in &mine {
+            let mut own = mine.into_iter();
+            while let Some(i) = own.next().or_else(next) {
                 take(report, false);
                 let kernel = self.dispatch_kernel(i).to_string();
                 report.starting(&kernel);
                 let elapsed = here(i)?;
                 report.done(kernel, elapsed);
             }
+            // The helper's last kernels (the channel closes when its thread ends).
             take(report, true);
-            // A panic in the helper only loses its share, which is compiled below.
+            // A panic in the helper only loses what it took, which is compiled below.
             let _ = worker.join();
             Ok(helped)
         })?;
         // The helper's kernels are in the driver's disk cache now: load them on this device.
-        // Those it did not get to are compiled here, with progress.
+        // One it failed on is compiled here, with progress.
+        let theirs = taken.into_inner().unwrap_or_else(|e| e.into_inner());
         for &i in &theirs {
             if helped.contains(&i) {
                 here(i)?;
@@ -160,32 +181,6 @@ impl PreparedGraph {
             }
         }
         Ok(std::mem::take(&mut report.steps))
-    }
-
-    /// Splits `firsts` into this device's share and a helper's, costliest first ([`compile_cost`])
-    /// onto the less loaded one. Kernels that bind a host's textures stay here.
-    #[cfg(not(target_arch = "wasm32"))]
-    fn split_for_two(&self, firsts: &[usize]) -> (Vec<usize>, Vec<usize>) {
-        let cost = |i: usize| {
-            self.dispatch_kernel(i)
-                .wgsl()
-                .map_or(0, |w| compile_cost(&w))
-        };
-        let mut by_cost: Vec<(usize, usize)> = firsts.iter().map(|&i| (cost(i), i)).collect();
-        by_cost.sort_by(|a, b| b.cmp(a));
-        let (mut mine, mut theirs) = (Vec::new(), Vec::new());
-        let (mut mine_cost, mut theirs_cost) = (0, 0);
-        for (c, i) in by_cost {
-            let (sig, _) = self.dispatch_interface(i);
-            if compiles_once(sig) && theirs_cost < mine_cost {
-                theirs.push(i);
-                theirs_cost += c;
-            } else {
-                mine.push(i);
-                mine_cost += c;
-            }
-        }
-        (mine, theirs)
     }
 
     /// Dispatches dispatch `i` on one workgroup on the graph's own device and waits.
