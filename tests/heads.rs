@@ -274,14 +274,23 @@ fn narrow_conv_matches_reference_in_both_profiles() {
                 w: small.1,
                 ..case(7, 32, 6, 3, Act::Relu, false)
             },
+            // A map of one workgroup of strips keeps 4 columns, so that two workgroups share it.
+            ConvCase {
+                h: small.0,
+                w: small.1,
+                ..case(3, 16, 8, 1, Act::Relu, false)
+            },
         ];
         for (i, case) in cases.iter().enumerate() {
             let kernels = check_conv(profile, case, 1500 + i as u64);
             let cpu = profile == KernelProfile::Cpu;
             let what = format!("{profile} {}->{}: {kernels:?}", case.cin, case.cout);
             assert_eq!(uses(&kernels, "conv_strip_cpu"), cpu, "{what}");
-            // 3×3 convs whose column quads pair up take the 8-column strip.
-            let wide = cpu && case.k == 3 && case.cout.div_ceil(4).is_multiple_of(2);
+            // 3×3 convs whose column quads pair up take the 8-column strip, on a map of more
+            // than one workgroup of strips (16 pixels of a row × 16 rows).
+            let workgroups = case.w.div_ceil(16) * case.h.div_ceil(16);
+            let wide =
+                cpu && case.k == 3 && case.cout.div_ceil(4).is_multiple_of(2) && workgroups > 1;
             assert_eq!(kernels.iter().any(|k| k.contains("TN4=2")), wide, "{what}");
         }
     }

@@ -30,9 +30,9 @@ pub const B_ALIGN: usize = 16;
 /// The CPU profile's direct convolution for narrow C (`shaders/conv_strip_cpu.wgsl`): each
 /// invocation owns a strip of [`StripConv::TM`] adjacent output pixels of one image row × 4 or
 /// 8 channels ([`StripConv::columns`]), so that the taps of a kernel row share the loads of one
-/// input window and B is read at the same address by the whole workgroup. It serves the stride-1 3×3 and 7×7 convs that
-/// the GEMM's 16-column blocks would pad most (the refinement's N = 3, 8 and 24, the fusion
-/// gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu` there on lavapipe, no faster at N a
+/// input window and B is read at the same address by the whole workgroup. It serves the
+/// stride-1 3×3 and 7×7 convs that the GEMM's 16-column blocks would pad most (the
+/// refinement's N = 3, 8 and 24, the fusion gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu` there on lavapipe, no faster at N a
 /// multiple of 16 (notes/thin-layers.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StripConv;
@@ -49,7 +49,7 @@ impl StripConv {
     /// (notes/thin-layers.md), more than the fusion gates' 7×7 convs would save.
     pub const WIDE_KW: [usize; 1] = [3];
     /// The wider block of C's columns: each input window loaded feeds twice the outputs
-    /// (3×3 16 → 24 at 224×224: 44–53 ms in 4-column strips, 36–37 in 8-column ones).
+    /// (3×3 16 → 24 at 224×224: 44–54 ms in 4-column strips, 36–42 in 8-column ones).
     pub const WIDE_TN: usize = 8;
 
     /// Whether `profile` runs a GEMM reading A as `a` with `params` (C `params.m × params.n`)
