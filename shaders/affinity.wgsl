@@ -2,12 +2,14 @@
 // neighbour weights a (channels x_off.. of pixel stride x_stride) become a / (Σ|a| + 1e-6), and
 // the centre weight 1 − Σ(a / (Σ|a| + 1e-6)) is inserted at the middle index, giving the k²
 // weights of the local kernel (tap (dy + r)·k + (dx + r)). They are stored four taps a texel in
-// layers layer0.. of the packed kernels (a texture-held tensor, `Layout::Texture`), the last
-// texel's taps past k² zero. One invocation per pixel; sums in channel order.
-// Unrolled for one kernel size, so that each raw weight is read once and kept in a register
-// (a loop over a private array or a second pass of reads cost more on lavapipe,
-// notes/thin-layers.md). Defines: N = k² − 1, HALF = N / 2 (the centre tap), TAPS = k²,
-// KQ = ceil(k² / 4) (texels), TAPS4 = 4·KQ.
+// layers layer0.. of the packed kernels (a texture-held tensor, `Layout::Texture`). k² of an odd
+// k is one more than a multiple of 4, so the last texel has three slots past the taps: they
+// hold the pixel's φ of this kernel size (channel p.phi_channel of φ), its raw depth and 0, so
+// that a propagation step finds them among the texels it fetches anyway instead of reading
+// φ and the raw depth from buffers (notes/thin-layers.md). One invocation per pixel; sums in
+// channel order. Unrolled for one kernel size, so that each raw weight is read once and kept in
+// a register (a loop over a private array or a second pass of reads cost more on lavapipe).
+// Defines: N = k² − 1, HALF = N / 2 (the centre tap), TAPS = k², KQ = (k² + 3) / 4 (texels).
 #import grid
 
 struct Params {
@@ -17,13 +19,16 @@ struct Params {
     // The map's width.
     w: u32,
     layer0: u32,
+    // The kernel size's channel of φ (0, 1 or 2).
+    phi_channel: u32,
     _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
 @group(0) @binding(1) var<storage, read> a: array<f32>;
+@group(0) @binding(2) var<storage, read> phi: array<f32>;
+@group(0) @binding(3) var<storage, read> raw: array<f32>;
 @group(0) @binding(5) var kern: texture_storage_2d_array<rgba32float, write>;
 
 @compute @workgroup_size(256, 1, 1)
@@ -54,9 +59,9 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #for J in HALF..N
     let w${J+1} = v${J};
 #endfor
-#for T in TAPS..TAPS4
-    let w${T} = 0.0;
-#endfor
+    let w${TAPS} = phi[i * 3u + p.phi_channel];
+    let w${TAPS+1} = raw[i];
+    let w${TAPS+2} = 0.0;
     let xy = vec2<u32>(i % p.w, i / p.w);
 #for Q in 0..KQ
     textureStore(kern, xy, p.layer0 + ${Q}u, vec4<f32>(w${4*Q}, w${4*Q+1}, w${4*Q+2}, w${4*Q+3}));

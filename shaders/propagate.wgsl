@@ -4,7 +4,8 @@
 // with taps outside the image skipped (zero padding, no renormalisation). The kernels of a pixel
 // are packed in one texture-held tensor (`shaders/affinity.wgsl`), four taps a layer: K_0 from
 // tap 0, K_1 from KOFF1, K_2 from KOFF2 (KQ layers; a texel fetch costs lavapipe half a
-// buffer read at a lane-varying address, notes/thin-layers.md). The 7x7
+// buffer read at a lane-varying address, notes/thin-layers.md). The texel ending kernel j
+// (TAIL0, TAIL1, TAIL2) holds its last tap, then φ_j, the raw depth and 0. The 7x7
 // window is unrolled; each invocation computes PX consecutive pixels of a row, loading the row
 // segment their windows cover (PX + 2·RM states) once per window row.
 // WORKGROUP_ROWS (the GPU profile): a 16×16 workgroup computes a 16×16 tile of pixels, one per
@@ -14,7 +15,8 @@
 // INIT: state = (d0, d0, d0, 0). A step with `p.mix` set also writes Σ_j β_j·D_j (M after T/2
 // steps, L after T): a parameter, not a variant, so that one compiled step serves all T (lavapipe
 // compiles each step variant for about 13 s, notes/cold-start.md). Defines: R0, R1, R2,
-// RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ; PX and SEG = PX + 2·RM without WORKGROUP_ROWS.
+// RM = max R, KW = 2·RM + 1, KOFF1, KOFF2, KQ, TAIL0..2; PX and SEG = PX + 2·RM without
+// WORKGROUP_ROWS.
 #import grid
 
 struct Params {
@@ -31,8 +33,6 @@ struct Params {
 #else
 @group(0) @binding(1) var<storage, read> state: array<vec4<f32>>;
 @group(0) @binding(2) var kern: texture_2d_array<f32>;
-@group(0) @binding(3) var<storage, read> phi: array<f32>;
-@group(0) @binding(4) var<storage, read> raw: array<f32>;
 // Read and written only when p.mix is set (a step without it binds other tensors here).
 @group(0) @binding(6) var<storage, read> beta: array<f32>;
 @group(0) @binding(7) var<storage, read_write> mixed: array<f32>;
@@ -73,7 +73,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     add_tap(&acc, &kv, ${DY}i - ${RM}i, ${DX}i - ${RM}i, window_rows[(lid.y + ${DY}u) * SPAN + lid.x + ${DX}u]);
 #endfor
 #endfor
-    store(pix, acc);
+    store(pix, acc, &kv);
 }
 #else
 @compute @workgroup_size(256, 1, 1)
@@ -126,7 +126,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
 #endfor
 #for P in 0..PX
     if (x0 + ${P}i < i32(p.w)) {
-        store(pix${P}, acc${P});
+        store(pix${P}, acc${P}, &kv${P});
     }
 #endfor
 #endif
@@ -150,9 +150,11 @@ fn add_tap(acc: ptr<function, vec3<f32>>, kv: ptr<function, array<vec4<f32>, ${K
     }
 }
 
-fn store(i: u32, acc: vec3<f32>) {
-    let f = vec3<f32>(phi[i * 3u], phi[i * 3u + 1u], phi[i * 3u + 2u]);
-    let d = (1.0 - f) * acc + f * raw[i];
+// Writes pixel i's next states from its sums acc and the φ and raw depth in its kernels' texels.
+fn store(i: u32, acc: vec3<f32>, kv: ptr<function, array<vec4<f32>, ${KQ}>>) {
+    let f = vec3<f32>((*kv)[${TAIL0}].y, (*kv)[${TAIL1}].y, (*kv)[${TAIL2}].y);
+    let raw = (*kv)[${TAIL0}].z;
+    let d = (1.0 - f) * acc + f * raw;
     next[i] = vec4<f32>(d, 0.0);
     if (p.mix != 0u) {
         mixed[i] = beta[i * 3u] * d.x + beta[i * 3u + 1u] * d.y + beta[i * 3u + 2u] * d.z;

@@ -244,7 +244,9 @@ fn texture_held_tensors_are_checked_where_they_are_made_and_bound() {
         offset: 0,
         count,
     });
-    let kern = cspn::affinity(&mut g, heads, "kernels").unwrap();
+    let phi = g.input("phi", &[6, 5, 3]);
+    let raw = g.input("raw", &[6, 5, 1]);
+    let kern = cspn::affinity(&mut g, heads, phi, raw, "kernels").unwrap();
     let twice = elementwise::add(&mut g, kern.tensor, kern.tensor, "twice").unwrap();
     g.mark_output(twice);
     let err = g.topological_order().unwrap_err().to_string();

@@ -1023,6 +1023,8 @@ fn affinity_and_propagation_match_reference_in_both_profiles() {
                     count: 48,
                 },
             ],
+            tphi,
+            traw,
             "kernels",
         )
         .unwrap();
@@ -1030,10 +1032,8 @@ fn affinity_and_propagation_match_reference_in_both_profiles() {
             &mut g,
             &PropagationInputs {
                 kernels: kern,
-                phi: tphi,
                 beta: tbeta,
                 d0: td0,
-                raw: traw,
             },
             steps,
             "cspn",
@@ -1058,7 +1058,8 @@ fn affinity_and_propagation_match_reference_in_both_profiles() {
         let k3 = cpu::cspn::affinity(&slice_channels(&a35, 0, 8));
         let k5 = cpu::cspn::affinity(&slice_channels(&a35, 8, 24));
         let k7 = cpu::cspn::affinity(&a7);
-        // Each kernel starts a texel (four channels) of its own; the taps past k² are zero.
+        // Each kernel starts a texel (four channels) of its own; the three slots after its k²
+        // taps hold φ of its size, the raw depth and 0.
         let ks = [3, 5, 7];
         let off = |j| cspn::Kernels::offset(ks, j);
         let packed = Map::new(h, w, off(3), got[0].clone());
@@ -1071,8 +1072,11 @@ fn affinity_and_propagation_match_reference_in_both_profiles() {
                 TOL,
                 &name,
             );
-            let pad = slice_channels(&packed, off(j) + taps, off(j + 1) - off(j) - taps);
-            assert!(pad.data.iter().all(|&v| v == 0.0), "{name} padding");
+            assert_eq!(off(j + 1) - off(j) - taps, 3, "{name} tail");
+            let tail = slice_channels(&packed, off(j) + taps, 3);
+            for (i, t) in tail.data.chunks(3).enumerate() {
+                assert_eq!(t, [phi[i * 3 + j], raw[i], 0.0], "{name} tail at pixel {i}");
+            }
         }
         let phi_m = Map::new(h, w, 3, phi.clone());
         let beta_m = Map::new(h, w, 3, beta.clone());

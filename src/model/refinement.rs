@@ -140,17 +140,11 @@ pub fn refinement(
     // G as the first layers and convct read it (one texture-held copy for both).
     let g_read = read_by_texels(g, gmap.into(), &format!("{PREFIX}.g.texels"))?;
     let hidden = first_layers(g, store, &rw, g_read)?;
-    let kernels = affinity_kernels(g, store, &rw, &hidden)?;
     let (phi, beta) = confidence_and_kernel_weights(g, store, &rw, &hidden, raw)?;
+    let kernels = affinity_kernels(g, store, &rw, &hidden, [phi, raw])?;
     let (m, l) = cspn::propagate(
         g,
-        &PropagationInputs {
-            kernels,
-            phi,
-            beta,
-            d0,
-            raw,
-        },
+        &PropagationInputs { kernels, beta, d0 },
         cfg.cspn_steps,
         &format!("{PREFIX}.cspn.propagate"),
     )?;
@@ -307,12 +301,14 @@ fn second_layer(
     conv::conv2d_cat(g, &[input], None, &wk, lin3, label)
 }
 
-/// The affinity heads' second layers (BN, no activation), normalised into local kernels.
+/// The affinity heads' second layers (BN, no activation), normalised into local kernels and
+/// packed with φ and the raw depth.
 fn affinity_kernels(
     g: &mut Graph,
     store: &WeightStore,
     rw: &RefinementWeights,
     hidden: &[ConvInput],
+    [phi, raw]: [TensorId; 2],
 ) -> Result<Kernels> {
     let mut heads = Vec::with_capacity(3);
     for (head, &input) in rw.affinity.iter().zip(hidden) {
@@ -326,6 +322,8 @@ fn affinity_kernels(
     cspn::affinity(
         g,
         [heads[0], heads[1], heads[2]],
+        phi,
+        raw,
         &format!("{PREFIX}.cspn.kernels"),
     )
 }

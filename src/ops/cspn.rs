@@ -12,8 +12,11 @@ use bytemuck::{Pod, Zeroable};
 pub const AFFINITY_EPS: f32 = 1e-6;
 
 /// The packed local kernels of the kernel sizes `ks`, held in a texture (`Layout::Texture`):
-/// per pixel `K_0 ‖ K_1 ‖ K_2`, each k² taps (tap `(dy + r)·k + dx + r`) zero-padded to a whole
-/// texel of four, so that each kernel starts a layer of its own ([`Kernels::offset`]).
+/// per pixel `K_0 ‖ K_1 ‖ K_2`, each k² taps (tap `(dy + r)·k + dx + r`) in whole texels of
+/// four, so that each kernel starts a layer of its own ([`Kernels::offset`]). k² of an odd k is
+/// one more than a multiple of 4: the three slots after kernel j's last tap hold the pixel's
+/// φ_j, its raw depth and 0 ([`Kernels::TAIL`]), which the propagation steps read there with
+/// the taps instead of from two more buffers.
 #[derive(Clone, Copy, Debug)]
 pub struct Kernels {
     /// `[H, W, Σ 4·ceil(k²/4)]`.
@@ -23,9 +26,12 @@ pub struct Kernels {
 }
 
 impl Kernels {
+    /// The slots after kernel j's k² taps: φ_j, the raw depth, 0.
+    pub const TAIL: usize = 3;
+
     /// The first channel of kernel `j` (`j` = 3: the channel count).
     pub fn offset(ks: [usize; 3], j: usize) -> usize {
-        ks[..j].iter().map(|k| (k * k).div_ceil(4) * 4).sum()
+        ks[..j].iter().map(|k| k * k + Self::TAIL).sum()
     }
 }
 
@@ -43,8 +49,10 @@ pub struct AffinityParams {
     pub w: u32,
     /// The kernel's first layer in the packed kernels ([`Kernels::offset`] / 4).
     pub layer0: u32,
+    /// The kernel size's channel of φ, stored after its taps.
+    pub phi_channel: u32,
     /// Keeps the block a multiple of 16 bytes.
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 2],
 }
 
 /// The bindings of `shaders/affinity.wgsl`.
@@ -52,6 +60,10 @@ pub mod affinity_slot {
     use crate::shader::Slot;
     /// The head's raw weights.
     pub const A: Slot = Slot::read(1);
+    /// The confidence φ `[H, W, 3]`.
+    pub const PHI: Slot = Slot::read(2);
+    /// The raw depth `[H, W, 1]`.
+    pub const RAW: Slot = Slot::read(3);
     /// The packed kernels.
     pub const KERN: Slot = Slot::write_texels(5);
 }
@@ -77,12 +89,8 @@ pub mod propagate_slot {
     pub const D0: Slot = Slot::read(1);
     /// The states before the step.
     pub const STATE: Slot = Slot::read(1);
-    /// The packed kernels.
+    /// The packed kernels, with φ and the raw depth.
     pub const KERN: Slot = Slot::read_texels(2);
-    /// The confidence φ.
-    pub const PHI: Slot = Slot::read(3);
-    /// The raw depth, re-embedded every step.
-    pub const RAW: Slot = Slot::read(4);
     /// The states after the step (`INIT`: the first states).
     pub const NEXT: Slot = Slot::write(5);
     /// The kernel-size weights β (read when the step mixes).
@@ -94,13 +102,12 @@ pub mod propagate_slot {
 
 /// The affinity normalisation of a `k`×`k` kernel (unrolled over its k² − 1 raw weights).
 fn affinity_key(k: usize) -> KernelKey {
-    let (taps, kq) = (k * k, (k * k).div_ceil(4));
+    let taps = k * k;
     let mut d = Defines::new();
     d.set("N", (taps - 1) as u32)
         .set("HALF", ((taps - 1) / 2) as u32)
         .set("TAPS", taps as u32)
-        .set("KQ", kq as u32)
-        .set("TAPS4", (4 * kq) as u32);
+        .set("KQ", ((taps + Kernels::TAIL) / 4) as u32);
     KernelKey::new("affinity", d)
 }
 
@@ -129,6 +136,13 @@ fn propagate_key(profile: KernelProfile, ks: [usize; 3], init: bool) -> KernelKe
     if init {
         d.flag("INIT");
     } else {
+        // The texel holding kernel j's φ: the last of its texels.
+        for j in 0..3 {
+            d.set(
+                &format!("TAIL{j}"),
+                (Kernels::offset(ks, j + 1) / 4 - 1) as u32,
+            );
+        }
         match profile {
             KernelProfile::Cpu => {
                 d.set("PX", PROPAGATE_PX as u32)
@@ -147,7 +161,7 @@ fn propagate_interface(init: bool) -> KernelInterface {
     let slots: &[_] = if init {
         &[D0, NEXT]
     } else {
-        &[STATE, KERN, PHI, RAW, NEXT, BETA, MIXED]
+        &[STATE, KERN, NEXT, BETA, MIXED]
     };
     KernelInterface::new::<PropagateParams>(slots)
 }
@@ -159,6 +173,8 @@ pub fn variants() -> Vec<KernelVariant> {
             key: affinity_key(k),
             interface: KernelInterface::new::<AffinityParams>(&[
                 affinity_slot::A,
+                affinity_slot::PHI,
+                affinity_slot::RAW,
                 affinity_slot::KERN,
             ]),
         })
@@ -196,8 +212,16 @@ fn odd_kernel(count: usize) -> Option<usize> {
 }
 
 /// Normalises three affinity heads into packed local kernels (eq. 6):
-/// `a ← a / (Σ|a| + 1e-6)`, centre `1 − Σa` inserted at the middle tap.
-pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels> {
+/// `a ← a / (Σ|a| + 1e-6)`, centre `1 − Σa` inserted at the middle tap; packs the confidence
+/// φ (`[H, W, 3]`, one per kernel size, already × valid) and the raw depth (`[H, W, 1]`) with
+/// them ([`Kernels`]).
+pub fn affinity(
+    g: &mut Graph,
+    heads: [Head; 3],
+    phi: TensorId,
+    raw: TensorId,
+    label: &str,
+) -> Result<Kernels> {
     let mut ks = [0usize; 3];
     let mut hw = None;
     for (j, h) in heads.iter().enumerate() {
@@ -224,6 +248,7 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
         hw = Some((hh, ww));
     }
     let (h, w) = hw.expect("three heads");
+    check_maps(g, &[(phi, 3), (raw, 1)], (h, w), label)?;
     let taps: usize = ks.iter().map(|k| k * k).sum();
     let out = g.tensor(label, &[h, w, Kernels::offset(ks, 3)], Layout::Texture);
     let n = h * w;
@@ -238,9 +263,12 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
                     x_off: hd.offset as u32,
                     w: w as u32,
                     layer0: (Kernels::offset(ks, j) / 4) as u32,
-                    _pad: [0; 3],
+                    phi_channel: j as u32,
+                    _pad: [0; 2],
                 })
                 .bind(affinity_slot::A, hd.tensor)
+                .bind(affinity_slot::PHI, phi)
+                .bind(affinity_slot::RAW, raw)
                 .bind(affinity_slot::KERN, out),
         );
     }
@@ -251,16 +279,12 @@ pub fn affinity(g: &mut Graph, heads: [Head; 3], label: &str) -> Result<Kernels>
 /// The refinement's maps at full resolution, all `[H, W, ·]`.
 #[derive(Clone, Copy, Debug)]
 pub struct PropagationInputs {
-    /// Packed local kernels.
+    /// Packed local kernels, with the confidence φ and the raw depth re-embedded every step.
     pub kernels: Kernels,
-    /// Confidence φ `[H, W, 3]` (one per kernel size, already × valid).
-    pub phi: TensorId,
     /// Kernel-size weights β `[H, W, 3]`.
     pub beta: TensorId,
     /// The coarse depth D0 `[H, W, 1]`, every state's start.
     pub d0: TensorId,
-    /// Raw depth `[H, W, 1]`, re-embedded every step.
-    pub raw: TensorId,
 }
 
 /// `steps` propagation steps of the three kernel sizes. Returns `(M, L)`: `Σ β_k D_k` after
@@ -284,15 +308,7 @@ pub fn propagate(
             "{label}: {kc} kernel channels for sizes {ks:?}, {steps} steps"
         )));
     }
-    for (t, c) in [(inp.phi, 3), (inp.beta, 3), (inp.d0, 1), (inp.raw, 1)] {
-        if g.shape(t) != [h, w, c] {
-            return Err(Error::Shape(format!(
-                "{label}: '{}' is {:?}, expected [{h}, {w}, {c}]",
-                g.info(t).name,
-                g.shape(t)
-            )));
-        }
-    }
+    check_maps(g, &[(inp.beta, 3), (inp.d0, 1)], (h, w), label)?;
     let n = h * w;
     let states = [
         g.tensor(&format!("{label}.state0"), &[h, w, 4], Layout::Hwc),
@@ -339,8 +355,6 @@ pub fn propagate(
                 .params(&step)
                 .bind(STATE, states[(t - 1) % 2])
                 .bind(KERN, inp.kernels.tensor)
-                .bind(PHI, inp.phi)
-                .bind(RAW, inp.raw)
                 .bind(NEXT, states[t % 2])
                 .bind(BETA, inp.beta)
                 .bind(MIXED, out_mix.unwrap_or(last)),
@@ -348,4 +362,23 @@ pub fn propagate(
     }
     g.push(label, ds, (steps * n * (2 * taps + 9)) as u64);
     Ok((mid, last))
+}
+
+/// Each `(tensor, channels)` of `maps` must be `[h, w, channels]`.
+fn check_maps(
+    g: &Graph,
+    maps: &[(TensorId, usize)],
+    (h, w): (usize, usize),
+    label: &str,
+) -> Result<()> {
+    for &(t, c) in maps {
+        if g.shape(t) != [h, w, c] {
+            return Err(Error::Shape(format!(
+                "{label}: '{}' is {:?}, expected [{h}, {w}, {c}]",
+                g.info(t).name,
+                g.shape(t)
+            )));
+        }
+    }
+    Ok(())
 }

@@ -225,6 +225,8 @@ fn cases(quick: bool) -> Vec<Case> {
         Case::cat(56, 56, 64, 4, 64, CatMode::PerLevel),
         Case::cat(56, 56, 64, 4, 64, CatMode::Fused),
         Case::conv(224, 224, 16, 16, 3),
+        // neck_fuse at 240x320: cat[up(r), rgb, D0, raw] (21 channels padded to 24) -> 16.
+        Case::conv(240, 320, 24, 16, 3),
         Case::conv(224, 224, 16, 80, 3),
         Case::conv(224, 224, 16, 48, 3),
         Case::conv(224, 224, 16, 3, 3),

@@ -36,15 +36,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
         g.input("d0", &[h, w, 1]),
         g.input("raw", &[h, w, 1]),
     ];
-    let kernels = cspn::affinity(&mut g, heads, "kernels").map_err(e)?;
     let [phi, beta, d0, raw] = maps;
-    let inputs = PropagationInputs {
-        kernels,
-        phi,
-        beta,
-        d0,
-        raw,
-    };
+    let kernels = cspn::affinity(&mut g, heads, phi, raw, "kernels").map_err(e)?;
+    let inputs = PropagationInputs { kernels, beta, d0 };
     let (_, last) = cspn::propagate(&mut g, &inputs, steps, "propagate").map_err(e)?;
     g.mark_output(last);
     let p = PreparedGraph::new(&ctx, &g, "propagate").map_err(e)?;
