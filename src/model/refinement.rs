@@ -4,9 +4,8 @@
 //! Graph: `neck_reduce` (1×1) at 1/4 resolution; `neck_fuse` over the materialised
 //! `cat[up(r), rgb, D0, raw]` (channels padded to a multiple of 4); the five heads'
 //! first 3×3 layers (affinity k = 3, 5, 7, convmask, convck all read G) are one conv with 5·Cr
-//! outputs, and each second layer reads its slice of it; then φ, β, the affinity normalisation,
-//! the propagation (one node, ping-pong states), convct over the materialised `[G, D0, M, L]`
-//! and the α blend.
+//! outputs, and each second layer reads its slice of it; then the affinity normalisation, φ, β,
+//! the propagation (one node, ping-pong states), convct over `[G, D0, M, L]` and the α blend.
 
 use super::config::DcirConfig;
 use super::convs;
@@ -138,7 +137,7 @@ pub fn refinement(
     let rw = weights(&WeightPath::new(PREFIX), cfg);
     g.set_stage(PREFIX);
     let gmap = neck(g, store, &rw, f_dec, [rgb, d0, raw], (h, w))?;
-    // G as the first layers' GEMM reads it fastest (convct reads it in its concatenation).
+    // G as the first layers and convct read it (one texture-held copy for both).
     let g_read = read_by_texels(g, gmap.into(), &format!("{PREFIX}.g.texels"))?;
     let hidden = first_layers(g, store, &rw, g_read)?;
     let (phi, beta) = confidence_and_kernel_weights(g, store, &rw, &hidden, raw)?;
@@ -149,7 +148,7 @@ pub fn refinement(
         cfg.cspn_steps,
         &format!("{PREFIX}.cspn.propagate"),
     )?;
-    let (alpha, d_ref) = step_blend(g, store, &rw.convct, [gmap, d0, m, l], (h, w))?;
+    let (alpha, d_ref) = step_blend(g, store, &rw.convct, g_read, [d0, m, l], (h, w))?;
     Ok(Refined {
         g: gmap,
         phi,
@@ -352,32 +351,36 @@ fn confidence_and_kernel_weights(
     Ok((phi, beta))
 }
 
-/// α = softmax(convct(cat[G, D0, M, L])) and D_ref = Σ α·[D0, M, L]. The concatenation is
-/// materialised, so that convct's first layer is one GEMM over K = 9·(Cr + 3) rather than one
-/// over G and a second that adds [D0, M, L] into C (notes/thin-layers.md).
+/// α = softmax(convct(cat[G, D0, M, L])) and D_ref = Σ α·[D0, M, L].
 fn step_blend(
     g: &mut Graph,
     store: &WeightStore,
     convct: &CspnHead,
-    [gmap, d0, m, l]: [TensorId; 4],
+    gmap: ConvInput,
+    [d0, m, l]: [TensorId; 3],
     (h, w): (usize, usize),
 ) -> Result<(TensorId, TensorId)> {
-    let cat = concat_for_conv(
-        g,
-        &[gmap, d0, m, l],
-        (h, w),
-        &format!("{PREFIX}.cspn.ct_cat"),
-    )?;
+    let hs = concat_for_conv(g, &[d0, m, l], (h, w), &format!("{PREFIX}.cspn.hs"))?;
     let first = &convct.first;
-    let segs = [Segment {
-        cin: first.shape[1],
-        padded: g.shape(cat)[2],
-    }];
+    let cr = match gmap.channels {
+        Some((_, count)) => count,
+        None => g.shape(gmap.tensor)[2],
+    };
+    let segs = [
+        Segment {
+            cin: cr,
+            padded: cr,
+        },
+        Segment {
+            cin: 3,
+            padded: g.shape(hs)[2],
+        },
+    ];
     let wc = convs::packed_conv(g, store, &first.name, first.shape, true, &segs, 1, || {
         convs::params(store, first)
     })?;
     let relu3 = ConvSpec::same(3, Act::Relu);
-    let t = conv::conv2d_cat(g, &[cat.into()], None, &wc, relu3, &first.module)?;
+    let t = conv::conv2d_cat(g, &[gmap, hs.into()], None, &wc, relu3, &first.module)?;
     let second = &convct.second;
     let wk = convs::conv(g, store, second, 4)?;
     let a_logits = conv::conv2d(g, t, &wk, ConvSpec::same(3, Act::None), &second.name)?;
