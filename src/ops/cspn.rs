@@ -19,7 +19,7 @@ pub const AFFINITY_EPS: f32 = 1e-6;
 /// the taps instead of from two more buffers.
 #[derive(Clone, Copy, Debug)]
 pub struct Kernels {
-    /// `[H, W, Σ 4·ceil(k²/4)]`.
+    /// `[H, W, Σ (k² + 3)]` (the taps and [`Kernels::TAIL`]).
     pub tensor: TensorId,
     /// The kernel sizes, in packing order.
     pub ks: [usize; 3],

@@ -32,8 +32,8 @@ pub const B_ALIGN: usize = 16;
 /// 8 channels ([`StripConv::columns`]), so that the taps of a kernel row share the loads of one
 /// input window and B is read at the same address by the whole workgroup. It serves the
 /// stride-1 3×3 and 7×7 convs that the GEMM's 16-column blocks would pad most (the
-/// refinement's N = 3, 8 and 24, the fusion gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu` there on lavapipe, no faster at N a
-/// multiple of 16 (notes/thin-layers.md).
+/// refinement's N = 3, 8 and 24, the fusion gates' N = 6): 1.1× to 3.3× faster than `gemm_cpu`
+/// there on lavapipe, no faster at N a multiple of 16 (notes/thin-layers.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct StripConv;
 
