@@ -9,7 +9,8 @@
 // φ and the raw depth from buffers (notes/thin-layers.md). One invocation per pixel; sums in
 // channel order. Unrolled for one kernel size, so that each raw weight is read once and kept in
 // a register (a loop over a private array or a second pass of reads cost more on lavapipe).
-// Defines: N = k² − 1, HALF = N / 2 (the centre tap), TAPS = k², KQ = (k² + 3) / 4 (texels).
+// Defines: N = k² − 1, NQ = N / 4 (vec4s read), HALF = N / 2 (the centre tap), TAPS = k²,
+// KQ = (k² + 3) / 4 (texels).
 #import grid
 
 struct Params {
@@ -26,7 +27,7 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> a: array<f32>;
+@group(0) @binding(1) var<storage, read> a: array<vec4<f32>>;
 @group(0) @binding(2) var<storage, read> phi: array<f32>;
 @group(0) @binding(3) var<storage, read> raw: array<f32>;
 @group(0) @binding(5) var kern: texture_storage_2d_array<rgba32float, write>;
@@ -37,9 +38,14 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec
     if (i >= p.npix) {
         return;
     }
-    let xb = i * p.x_stride + p.x_off;
-#for J in 0..N
-    let a${J} = a[xb + ${J}u];
+    // x_stride and x_off are channel quads here (checked where the op is built).
+    let xb = (i * p.x_stride + p.x_off) / 4u;
+#for Q in 0..NQ
+    let q${Q} = a[xb + ${Q}u];
+    let a${4*Q} = q${Q}.x;
+    let a${4*Q+1} = q${Q}.y;
+    let a${4*Q+2} = q${Q}.z;
+    let a${4*Q+3} = q${Q}.w;
 #endfor
     var l1 = 0.0;
 #for J in 0..N

@@ -293,3 +293,32 @@ fn texture_held_tensors_are_checked_where_they_are_made_and_bound() {
         "{err}"
     );
 }
+
+/// The affinity reads its heads as channel quads: a head that starts inside a quad, or a map
+/// whose channels are not quads, is refused with the head and its channels named.
+#[test]
+fn affinity_refuses_heads_off_channel_quads() {
+    use dcirnet::ops::cspn::{self, Head};
+    for (channels, offset) in [(10, 2), (9, 0)] {
+        let mut g = Graph::new(KernelProfile::Cpu);
+        let a = g.input("a", &[4, 4, channels]);
+        let a7 = g.input("a7", &[4, 4, 48]);
+        let head = |tensor, offset, count| Head {
+            tensor,
+            offset,
+            count,
+        };
+        let heads = [head(a, offset, 8), head(a7, 0, 24), head(a7, 24, 24)];
+        let phi = g.input("phi", &[4, 4, 3]);
+        let raw = g.input("raw", &[4, 4, 1]);
+        let err = cspn::affinity(&mut g, heads, phi, raw, "kernels")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("kernels: head 0")
+                && err.contains(&format!("channel {offset} of a {channels}-channel map"))
+                && err.contains("quads"),
+            "{err}"
+        );
+    }
+}

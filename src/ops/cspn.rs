@@ -105,6 +105,7 @@ fn affinity_key(k: usize) -> KernelKey {
     let taps = k * k;
     let mut d = Defines::new();
     d.set("N", (taps - 1) as u32)
+        .set("NQ", ((taps - 1) / 4) as u32)
         .set("HALF", ((taps - 1) / 2) as u32)
         .set("TAPS", taps as u32)
         .set("KQ", ((taps + Kernels::TAIL) / 4) as u32);
@@ -195,7 +196,7 @@ pub fn variants() -> Vec<KernelVariant> {
 }
 
 /// One affinity head's raw output: `count` = k²−1 channels of `tensor` (`[H, W, C]`) from
-/// `offset`.
+/// `offset`; `C` and `offset` are multiples of 4.
 #[derive(Clone, Copy, Debug)]
 pub struct Head {
     /// The head's conv output.
@@ -243,6 +244,14 @@ pub fn affinity(
                 h.offset,
                 h.offset + h.count,
                 g.shape(h.tensor)
+            )));
+        }
+        // The kernel reads the weights as vec4s (k² − 1 is a multiple of 8 for odd k).
+        if h.offset % 4 != 0 || c % 4 != 0 {
+            return Err(Error::Shape(format!(
+                "{label}: head {j} starts at channel {} of a {c}-channel map; the affinity reads \
+                 channel quads",
+                h.offset
             )));
         }
         hw = Some((hh, ww));

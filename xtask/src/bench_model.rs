@@ -15,7 +15,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 const USAGE: &str = "bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] \
-[--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start] [--nodes N]";
+[--tiny-weights W] [--paper-weights W] [--no-torch] [--no-cold-start] [--nodes N] [--passes P]";
 
 /// The weights each configuration is benchmarked with: the committed tiny test model and the
 /// paper-configuration weights that `cargo xtask parity` writes.
@@ -67,7 +67,8 @@ pub(crate) struct EngineRow {
     pub nodes: Vec<ClassRow>,
 }
 
-/// Timed passes per class table: each takes about a frame and a GEMM sample.
+/// Timed passes per class table unless `--passes` says: each takes about a frame and a GEMM
+/// sample.
 const CLASS_PASSES: usize = 3;
 
 /// Which nodes a row of the class table sums: the kinds of work the whole-network rate is made
@@ -180,6 +181,7 @@ pub(crate) fn bench_engine(
     runs: usize,
     f16_storage: bool,
     probe: Option<&CeilingProbe>,
+    passes: usize,
 ) -> Result<EngineRow, String> {
     let e = |e: dcirnet::Error| e.to_string();
     let t = Instant::now();
@@ -228,7 +230,7 @@ pub(crate) fn bench_engine(
     let times = timing::time_nodes(ctx, graph).map_err(e)?;
     let stages = crate::stage_totals(graph, &times);
     let (classes, nodes) = match probe {
-        Some(p) => node_classes(ctx, graph, p, CLASS_PASSES)?,
+        Some(p) => node_classes(ctx, graph, p, passes.max(1))?,
         None => (Vec::new(), Vec::new()),
     };
     Ok(EngineRow {
@@ -410,6 +412,10 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .unwrap_or("0")
         .parse()
         .map_err(|_| format!("bad --nodes; {USAGE}"))?;
+    let passes: usize = match crate::flag(args, "--passes") {
+        Some(p) => p.parse().map_err(|_| format!("bad --passes; {USAGE}"))?,
+        None => CLASS_PASSES,
+    };
 
     let ctx = GpuContext::new().map_err(e)?;
     println!(
@@ -439,7 +445,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
             None
         };
         for &(h, w) in &sizes {
-            let r = bench_engine(&ctx, &net, (h, w), runs, false, Some(&probe))?;
+            let r = bench_engine(&ctx, &net, (h, w), runs, false, Some(&probe), passes)?;
             println!("\n{config} at {h}x{w}: build {:.2} s, first inference {:.2} s, warm median {:.3} s (min {:.3}) over {runs}; {} pipelines",
                 r.build_s, r.first_s, r.warm_median_s, r.warm_min_s, r.pipelines);
             if let Some(c) = &r.ceiling {

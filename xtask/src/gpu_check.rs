@@ -411,7 +411,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         let mut mine_f16 = Vec::new();
         for &size in &o.sizes {
             if f16 {
-                let r = bench_engine(&ctx, &net, size, o.runs, true, None)?;
+                let r = bench_engine(&ctx, &net, size, o.runs, true, None, 0)?;
                 log.line(&format!(
                     "{config} {}x{} f16 storage: warm median {:.3} ms (min {:.3}, max {:.3}); graph memory {:.1} MB",
                     size.0,
@@ -423,7 +423,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
                 ));
                 mine_f16.push((size, r));
             }
-            let r = bench_engine(&ctx, &net, size, o.runs, false, None)?;
+            let r = bench_engine(&ctx, &net, size, o.runs, false, None, 0)?;
             write_frame(&frames, size, &r)?;
             log.line(&format!(
                 "{config} {}x{}: build {:.2} s, first {:.3} s, warm median {:.3} ms (min {:.3}, max {:.3}) over {}; {} pipelines; graph memory {:.1} MB",

@@ -16,11 +16,12 @@
 //! - `bench loads [--size HxW] [--vec4s Q]`: the cost of a per-pixel vec4 read on this adapter,
 //!   from a storage buffer and with `textureLoad`.
 //! - `bench model [--configs tiny,paper] [--sizes 224x224,240x320] [--runs N] [--no-torch]
-//!   [--no-cold-start] [--nodes N]`: the whole network end to end for both configurations, next to
-//!   the PyTorch reference on the CPU (2 threads, same weights) in the same run; GFLOP/s against
-//!   the GEMM ceiling, per-stage GPU times, each kind of node's (and with `--nodes`, the N slowest
-//!   nodes') ratio to GEMM samples taken between timed passes, pipelines, the memory plan, cold
-//!   start with an empty and a populated Mesa shader cache.
+//!   [--no-cold-start] [--nodes N] [--passes P]`: the whole network end to end for both
+//!   configurations, next to the PyTorch reference on the CPU (2 threads, same weights) in the
+//!   same run; GFLOP/s against the GEMM ceiling, per-stage GPU times, each kind of node's (and
+//!   with `--nodes`, the N slowest nodes') ratio to GEMM samples taken between P timed passes
+//!   (default 3), pipelines, the memory plan, cold start with an empty and a populated Mesa
+//!   shader cache.
 //! - `pipelines [--configs tiny,paper] [--size HxW] [--profile cpu|gpu]`: the distinct
 //!   pipelines the whole network dispatches, with each one's first-dispatch time (the driver's
 //!   compile time under `MESA_SHADER_CACHE_DISABLE=true`).
