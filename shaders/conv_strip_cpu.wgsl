@@ -43,7 +43,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let oy = wid.y * 16u + lid.x;
     let x0 = wid.x * ${TM}u;
     let col0 = wid.z * (4u * ${TN4}u);
-    let ldb4 = p.ldb / 4u;
     let cb = col0 / 4u;
     let kq = p.k / A_LANES;
     let kh = p.ntaps / ${KW}u;
@@ -70,10 +69,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #for X in 0..KW
 #ifdef AVEC4
-            let bb${X} = (brow + ${X}u * p.b_tap + kk * 4u) * ldb4 + cb;
+            let br${X} = brow + ${X}u * p.b_tap + kk * 4u;
 #for R in 0..4
 #for J in 0..TN4
-            let b${X}_${R}_${J} = b[bb${X} + ${R}u * ldb4 + ${J}u];
+            let b${X}_${R}_${J} = b4(br${X} + ${R}u, cb + ${J}u);
 #endfor
 #endfor
 #for I in 0..TM
@@ -82,9 +81,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
 #endfor
 #endfor
 #else
-            let bb${X} = (brow + ${X}u * p.b_tap + kk) * ldb4 + cb;
 #for J in 0..TN4
-            let b${X}_${J} = b[bb${X} + ${J}u];
+            let b${X}_${J} = b4(brow + ${X}u * p.b_tap + kk, cb + ${J}u);
 #endfor
 #for I in 0..TM
 #for J in 0..TN4

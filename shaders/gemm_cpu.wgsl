@@ -26,7 +26,6 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     if (col0 >= p.n || row0 >= p.m) {
         return;
     }
-    let ldb4 = p.ldb / 4u;
     let cb = col0 / 4u;
     let kq = p.k / A_LANES;
     // Rows past M re-read the last row; their results are never stored.
@@ -46,10 +45,10 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
         let brow = tap * p.b_tap + p.b_off;
 #ifdef AVEC4
         for (var kk = 0u; kk < kq; kk++) {
-            let bb = (brow + kk * 4u) * ldb4 + cb;
+            let br = brow + kk * 4u;
 #for R in 0..4
 #for J in 0..4
-            let b${R}_${J} = b[bb + ${R}u * ldb4 + ${J}u];
+            let b${R}_${J} = b4(br + ${R}u, cb + ${J}u);
 #endfor
 #endfor
 #for I in 0..TM
@@ -61,9 +60,8 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
         }
 #else
         for (var kk = 0u; kk < kq; kk++) {
-            let bb = (brow + kk) * ldb4 + cb;
 #for J in 0..4
-            let b${J} = b[bb + ${J}u];
+            let b${J} = b4(brow + kk, cb + ${J}u);
 #endfor
 #for I in 0..TM
             let a${I} = a_load(s${I}, kk);

@@ -280,6 +280,20 @@ fn texture_held_tensors_are_checked_where_they_are_made_and_bound() {
         }
     }
 
+    // Only an f32 GEMM weight [K, N] with N a multiple of 4 goes into a texture.
+    let mut g = Graph::new(KernelProfile::Cpu);
+    let odd = g
+        .weight("odd_weight", &[8, 6], Layout::Packed, vec![0.0; 48])
+        .unwrap();
+    let map = g.input("input_map", &[2, 2, 4]);
+    for t in [odd, map] {
+        let err = g.hold_in_texture(t).unwrap_err().to_string();
+        assert!(
+            err.contains(&g.info(t).name) && err.contains("[K, N] with N a multiple of 4"),
+            "{err}"
+        );
+    }
+
     // A map wider than the device's largest texture is refused before anything is allocated.
     let side = c.device().limits().max_texture_dimension_2d as usize + 1;
     let mut g = Graph::new(KernelProfile::Cpu);

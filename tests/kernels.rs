@@ -185,6 +185,18 @@ fn gemm_cases(profile: KernelProfile) -> Vec<GemmCase> {
             gelu: false,
             residual: true,
         });
+        // K past one texture layer of the texture-held B (`graph::B_LAYER_ROWS` rows a layer):
+        // rows read from the second layer, K a multiple of 4 and not.
+        for extra in [0, 3] {
+            cases.push(GemmCase {
+                m: size(&mut r, 5, 40),
+                k: dcirnet::graph::B_LAYER_ROWS + four(&mut r, 1, 40) + extra,
+                n: four(&mut r, 1, 6),
+                bias: extra == 0,
+                gelu: false,
+                residual: false,
+            });
+        }
     }
     cases
 }

@@ -111,6 +111,20 @@ fn every_shader_file_is_used_by_some_variant() {
     }
 }
 
+/// The shader splits a texture-held weight's rows into layers as the graph lays them out.
+#[test]
+fn the_texture_held_weights_layer_rows_agree_with_the_shader() {
+    let operands = dcirnet::shader::snippet_source("operands").expect("snippet operands");
+    let line = format!(
+        "const B_LAYER_ROWS: u32 = {}u;",
+        dcirnet::graph::B_LAYER_ROWS
+    );
+    assert!(
+        operands.contains(&line),
+        "shared/operands.wgsl lacks `{line}`"
+    );
+}
+
 #[test]
 fn a_broken_variant_is_reported_with_its_name() {
     let key = KernelKey::new("no_such_shader", Default::default());

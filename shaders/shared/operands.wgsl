@@ -31,10 +31,24 @@ fn a_at(i: u32) -> AV {
     return AV(a[i]);
 }
 #endif
-// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns;
-// with B_F16 stored as f16 (the GPU profile's f16 storage) and widened to f32 where it is read.
+// B, [K, ldb] with ldb a multiple of 16 (padding columns zero), read as vec4s of four columns.
+// B_TEXTURE (the CPU profile's kernels): B is texture-held (`Layout::Texture`), row k's column
+// quad q at texel (q, k mod B_LAYER_ROWS) of layer k / B_LAYER_ROWS (`graph::B_LAYER_ROWS`),
+// read by `b4`: lavapipe fetches a texel for all lanes at once, where it reads a storage
+// buffer one lane at a time (notes/thin-layers.md). Else a buffer, with B_F16 stored as f16
+// (the GPU profile's f16 storage) and widened to f32 where it is read.
+#ifdef B_TEXTURE
+@group(0) @binding(2) var b_tex: texture_2d_array<f32>;
+const B_LAYER_ROWS: u32 = 4096u;
+
+// Columns 4·q .. 4·q + 4 of row k of B.
+fn b4(k: u32, q: u32) -> vec4<f32> {
+    return textureLoad(b_tex, vec2<u32>(q, k % B_LAYER_ROWS), k / B_LAYER_ROWS, 0);
+}
+#else
 #ifdef B_F16
 @group(0) @binding(2) var<storage, read> b: array<vec4<f16>>;
 #else
 @group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;
+#endif
 #endif

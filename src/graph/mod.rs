@@ -16,7 +16,7 @@ mod warm_up;
 pub use dispatch::{grid, groups, Binding, Dispatch};
 pub use plan::{MemoryPlan, MemoryReport};
 pub use prepared::{check_limits, NodeReport, PreparedGraph};
-pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind};
+pub use tensor::{DType, Layout, TensorId, TensorInfo, TensorKind, B_LAYER_ROWS};
 pub use warm_up::{WarmUpEvent, WarmUpStep};
 
 use crate::context::KernelProfile;
@@ -57,6 +57,7 @@ pub struct Graph {
     stage: String,
     device: DeviceTraits,
     f16_storage: bool,
+    placeholder: Option<TensorId>,
 }
 
 /// WebGPU's default `max_storage_buffer_binding_size` (128 MiB, lavapipe's too): the binding
@@ -109,7 +110,24 @@ impl Graph {
             stage: String::new(),
             device: DeviceTraits::default(),
             f16_storage: false,
+            placeholder: None,
         }
+    }
+
+    /// A small zero weight (one vec4, a buffer) to bind where a kernel declares a buffer that a
+    /// dispatch's parameters say it never reads and no tensor of the dispatch fits: one per graph.
+    pub fn placeholder(&mut self) -> TensorId {
+        if let Some(t) = self.placeholder {
+            return t;
+        }
+        let t = self.add(
+            "graph.placeholder",
+            &[4],
+            Layout::RowMajor,
+            TensorKind::Weight(Arc::new(vec![0.0; 4])),
+        );
+        self.placeholder = Some(t);
+        t
     }
 
     /// f16 storage, for the ops added from now on: the weights of the GEMM kernels (Linear
@@ -165,6 +183,27 @@ impl Graph {
             });
         }
         info.dtype = dtype;
+        Ok(())
+    }
+
+    /// Holds weight `t` (a packed GEMM weight `[K, N]`, N a multiple of 4) in a texture
+    /// ([`Layout::Texture`]), for kernels that fetch it as texels.
+    pub fn hold_in_texture(&mut self, t: TensorId) -> Result<()> {
+        let info = &mut self.tensors[t.0];
+        let fits = matches!(info.kind, TensorKind::Weight(_))
+            && matches!(info.shape[..], [k, n] if k > 0 && n % 4 == 0)
+            && info.dtype == DType::F32;
+        if !fits {
+            return Err(Error::Tensor {
+                name: info.name.clone(),
+                reason: format!(
+                    "only an f32 weight [K, N] with N a multiple of 4 can be held in a texture, \
+                     not {:?}",
+                    info.shape
+                ),
+            });
+        }
+        info.layout = Layout::Texture;
         Ok(())
     }
 
@@ -338,9 +377,11 @@ impl Graph {
                 reason: "is read back, so it must be f32".into(),
             });
         }
-        if let Some(t) = self.tensors.iter().find(|t| {
-            t.in_texture() && (t.texels().is_none() || !matches!(t.kind, TensorKind::Intermediate))
-        }) {
+        if let Some(t) = self
+            .tensors
+            .iter()
+            .find(|t| t.in_texture() && t.texels().is_none())
+        {
             return Err(texture_shape_error(t));
         }
         let mut producer: Vec<Option<usize>> = vec![None; self.tensors.len()];
@@ -461,7 +502,8 @@ pub(crate) fn texture_shape_error(t: &TensorInfo) -> Error {
     Error::Tensor {
         name: t.name.clone(),
         reason: format!(
-            "is held in a texture, which takes an intermediate [H, W, C] with C a multiple of 4, not {:?}",
+            "is held in a texture, which takes an intermediate [H, W, C] with C a multiple of 4 \
+             or a weight [K, N] with N a multiple of 4, not {:?}",
             t.shape
         ),
     }

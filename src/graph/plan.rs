@@ -22,7 +22,7 @@ pub struct MemoryReport {
     pub intermediate_no_reuse: u64,
     /// Inputs and outputs (dedicated buffers).
     pub io: u64,
-    /// Weights.
+    /// Weights (in buffers, or texture-held).
     pub weights: u64,
     /// Texture-held intermediates ([`Layout::Texture`](super::Layout::Texture)), one texture each.
     pub textures: u64,
@@ -77,8 +77,8 @@ impl MemoryPlan {
         let mut report = MemoryReport::default();
         for (t, info) in tensors.iter().enumerate() {
             match info.kind {
-                _ if info.in_texture() => report.textures += info.bytes(),
                 TensorKind::Weight(_) => report.weights += padded(info.bytes()),
+                _ if info.in_texture() => report.textures += info.bytes(),
                 TensorKind::Input => report.io += padded(info.bytes()),
                 TensorKind::Intermediate if info.is_output => report.io += padded(info.bytes()),
                 TensorKind::Intermediate => report.intermediate_no_reuse += padded(info.bytes()),

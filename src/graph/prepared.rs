@@ -140,9 +140,10 @@ pub fn check_limits(graph: &Graph, limits: &wgpu::Limits) -> Result<()> {
     Ok(())
 }
 
-/// The texture of each tensor held in one ([`tensor_texture`]).
+/// The texture of each tensor held in one ([`tensor_texture`]), a weight's data written into it.
 fn allocate_textures(
     device: &wgpu::Device,
+    queue: &wgpu::Queue,
     tensors: &[TensorInfo],
     label: &str,
 ) -> Vec<Option<TensorTexture>> {
@@ -152,10 +153,49 @@ fn allocate_textures(
             info.texels().map(|extent| {
                 let (texture, view) =
                     tensor_texture(device, &format!("{label}/{}", info.name), extent);
+                if let TensorKind::Weight(data) = &info.kind {
+                    write_weight_texels(queue, &texture, extent, data);
+                }
                 TensorTexture { texture, view }
             })
         })
         .collect()
+}
+
+/// Writes a packed weight `[K, N]` into its texture (`extent` from [`TensorInfo::texels`]):
+/// [`B_LAYER_ROWS`](super::B_LAYER_ROWS) rows a layer, the last layer's rows past K left zero.
+fn write_weight_texels(
+    queue: &wgpu::Queue,
+    texture: &wgpu::Texture,
+    [width, height, layers]: [usize; 3],
+    data: &[f32],
+) {
+    let row = width * 4;
+    for (layer, rows) in data.chunks(row * height).enumerate().take(layers) {
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d {
+                    x: 0,
+                    y: 0,
+                    z: layer as u32,
+                },
+                aspect: wgpu::TextureAspect::All,
+            },
+            bytemuck::cast_slice(rows),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some((row * 4) as u32),
+                rows_per_image: None,
+            },
+            wgpu::Extent3d {
+                width: width as u32,
+                height: (rows.len() / row) as u32,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
 }
 
 /// Bytes per row of a texture tensor's read-back copy: W texels of 16 bytes, rounded up to
@@ -472,7 +512,7 @@ impl PreparedGraph {
             .flat_map(|&ni| graph.nodes()[ni].dispatches.iter().map(move |d| (ni, d)))
             .collect();
         let params = upload_params(device, queue, &limits, &all, label)?;
-        let textures = allocate_textures(device, tensors, label);
+        let textures = allocate_textures(device, queue, tensors, label);
         let bound = bind_dispatches(ctx, graph, &order, &params, &buffers, &locations, &textures)?;
         buffers.push(params.buffer);
         if let Some(e) = oom.pop().await {
@@ -645,10 +685,14 @@ impl PreparedGraph {
         }
     }
 
-    /// Fills every intermediate and output buffer with `value`, in each tensor's element type
-    /// (tests poison them with NaN so that an element a kernel forgets to write cannot pass).
+    /// Fills every intermediate and output (buffer or texture) with `value`, in each tensor's
+    /// element type (tests poison them with NaN so that an element a kernel forgets to write
+    /// cannot pass).
     pub fn poison(&self, queue: &wgpu::Queue, value: f32) {
         for (t, info) in self.tensors.iter().enumerate() {
+            if matches!(info.kind, TensorKind::Weight(_)) {
+                continue;
+            }
             if let Some(tex) = &self.textures[t] {
                 let size = tex.texture.size();
                 let texels = (size.width * size.height * size.depth_or_array_layers) as usize;

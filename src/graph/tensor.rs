@@ -46,13 +46,21 @@ pub enum Layout {
     Hwc,
     /// A weight re-laid out for the kernel that reads it (e.g. `[K, N]` for GEMM).
     Packed,
-    /// A feature map `[H, W, C]`, C a multiple of 4, held in an rgba32float 2-D array texture of
-    /// W × H texels and C/4 layers, channels `4l..4l + 4` in layer `l`. Kernels bind it as a
-    /// texture or a storage texture, never as a buffer: on CPU adapters a texel fetch at an
-    /// address that differs between invocations costs half a buffer read
-    /// (notes/thin-layers.md). Intermediates only, never in the memory plan's shared slots.
+    /// Held in an rgba32float 2-D array texture ([`TensorInfo::texels`]): an intermediate
+    /// feature map `[H, W, C]`, C a multiple of 4, as W × H texels and C/4 layers (channels
+    /// `4l..4l + 4` in layer `l`), or a packed GEMM weight `[K, N]`, N a multiple of 4, as N/4
+    /// texels a row and [`B_LAYER_ROWS`] rows a layer (columns `4q..4q + 4` of row `k` at texel
+    /// `(q, k mod B_LAYER_ROWS)` of layer `k / B_LAYER_ROWS`). Kernels bind it as a texture or a
+    /// storage texture, never as a buffer: on CPU adapters a texel fetch costs lavapipe less
+    /// than a storage-buffer read, which it makes one lane at a time (notes/thin-layers.md).
+    /// Never in the memory plan's shared slots.
     Texture,
 }
+
+/// Rows of a texture-held GEMM weight per texture layer (`B_LAYER_ROWS` in
+/// `shaders/shared/operands.wgsl`): within WebGPU's default `max_texture_dimension_2d` (8192),
+/// and a power of two so that the shader splits a row index with a mask and a shift.
+pub const B_LAYER_ROWS: usize = 4096;
 
 /// What a tensor is for; decides where its memory comes from.
 #[derive(Clone, Debug)]
@@ -100,10 +108,17 @@ impl TensorInfo {
         self.layout == Layout::Texture
     }
     /// The texture of a texture-held tensor, `[width, height, layers]`: `None` for any other
-    /// tensor and for a shape that is not `[H, W, C]` with C a multiple of 4.
+    /// tensor, and for one that is neither an intermediate `[H, W, C]` with C a multiple of 4
+    /// nor a weight `[K, N]` with N a multiple of 4 ([`Layout::Texture`]).
     pub fn texels(&self) -> Option<[usize; 3]> {
-        match self.shape[..] {
-            [h, w, c] if self.in_texture() && c % 4 == 0 => Some([w, h, c / 4]),
+        if !self.in_texture() {
+            return None;
+        }
+        match (&self.kind, &self.shape[..]) {
+            (TensorKind::Intermediate, &[h, w, c]) if c % 4 == 0 => Some([w, h, c / 4]),
+            (TensorKind::Weight(_), &[k, n]) if n % 4 == 0 && k > 0 => {
+                Some([n / 4, k.min(B_LAYER_ROWS), k.div_ceil(B_LAYER_ROWS)])
+            }
             _ => None,
         }
     }

@@ -104,7 +104,8 @@ impl StripConv {
             .set("WIN", (Self::TM + kw - 1) as u32)
             .flag_if("AVEC4", avec4)
             .flag_if("CVEC4", cvec4)
-            .flag_if("C3", c3 && cvec4 && tn == 4);
+            .flag_if("C3", c3 && cvec4 && tn == 4)
+            .flag("B_TEXTURE");
         KernelKey::new("conv_strip_cpu", d)
     }
 
@@ -198,9 +199,14 @@ pub fn linear_weight_packed(
     Ok(LinearWeight { w, bias, k, n })
 }
 
-/// Stores a packed B as the graph asks ([`Graph::set_f16_storage`]).
+/// Stores a packed B as the profile's kernels read it: in a texture in the CPU profile (a texel
+/// fetch costs lavapipe less than the one-lane-at-a-time loop it makes of a storage-buffer read,
+/// notes/thin-layers.md), else in a buffer, as f16 where the graph asks
+/// ([`Graph::set_f16_storage`]).
 pub fn store_b(g: &mut Graph, b: TensorId) -> Result<()> {
-    if g.f16_storage() {
+    if g.profile() == KernelProfile::Cpu {
+        g.hold_in_texture(b)?;
+    } else if g.f16_storage() {
         g.set_dtype(b, DType::F16)?;
     }
     Ok(())
@@ -426,6 +432,15 @@ impl Variant {
         }
     }
 
+    /// The slot B is bound at in `profile`: a texture in the CPU profile ([`store_b`]), else a
+    /// buffer.
+    pub fn b_slot(profile: KernelProfile) -> crate::shader::Slot {
+        match profile {
+            KernelProfile::Cpu => slot::B_TEXELS,
+            KernelProfile::Gpu => slot::B,
+        }
+    }
+
     /// The slot A is bound at: a texture or a buffer.
     pub fn a_slot(&self) -> crate::shader::Slot {
         if self.a_texture {
@@ -458,7 +473,8 @@ impl Variant {
                 d.set("TM", self.cpu_tm() as u32)
                     .flag_if("AVEC4", self.avec4)
                     .flag_if("CVEC4", self.cvec4)
-                    .flag_if("A_TEXTURE", self.a_texture);
+                    .flag_if("A_TEXTURE", self.a_texture)
+                    .flag("B_TEXTURE");
                 KernelKey::new("gemm_cpu", d)
             }
             KernelProfile::Gpu => {
@@ -591,6 +607,8 @@ pub mod slot {
     pub const A_TEXELS: Slot = Slot::read_texels(1);
     /// B.
     pub const B: Slot = Slot::read(2);
+    /// B held in a texture (the CPU profile, [`super::store_b`]).
+    pub const B_TEXELS: Slot = Slot::read_texels(2);
     /// The bias (always bound, read when [`super::GemmParams::bias`] is set).
     pub const BIAS: Slot = Slot::read(3);
     /// The residual (always bound, read when [`super::GemmParams::residual`] is set).
@@ -670,9 +688,14 @@ pub fn dispatches(
         AMode::Matrix => params.k as usize,
         AMode::Im2col | AMode::Resample => (params.ntaps * params.k) as usize,
     };
-    // A GEMM kernel always declares the bias and residual; where a dispatch has none, a tensor
+    // A GEMM kernel always declares the bias and residual; where a dispatch has none, a buffer
     // the same dispatch reads (`filler`) is bound instead and never read, its parameters saying
-    // so.
+    // so. B is no such buffer in the CPU profile (a texture), nor A where it is texture-held.
+    let filler = match ops.bias.or(ops.residual) {
+        Some(t) => t,
+        None if !g.info(ops.a).in_texture() => ops.a,
+        None => g.placeholder(),
+    };
     let epilogue = |d: Dispatch, filler: TensorId| {
         d.bind(slot::BIAS, ops.bias.unwrap_or(filler))
             .bind(slot::RESIDUAL, ops.residual.unwrap_or(filler))
@@ -696,8 +719,8 @@ pub fn dispatches(
         let d = d
             .params(params)
             .bind(variant.a_slot(), ops.a)
-            .bind(slot::B, ops.b);
-        epilogue(d, ops.b).bind(slot::C, c)
+            .bind(Variant::b_slot(profile), ops.b);
+        epilogue(d, filler).bind(slot::C, c)
     };
     let Some(split) = SplitK::for_problem(profile, m, n, depth) else {
         return vec![gemm(variant, &params, ops.c, 1)];
@@ -808,8 +831,9 @@ pub fn variants(profile: KernelProfile) -> Vec<KernelVariant> {
             }
         }
     }
+    let b = Variant::b_slot(profile);
     let interface = |a: crate::shader::Slot| {
-        KernelInterface::new::<GemmParams>(&[a, slot::B, slot::BIAS, slot::RESIDUAL, slot::C])
+        KernelInterface::new::<GemmParams>(&[a, b, slot::BIAS, slot::RESIDUAL, slot::C])
     };
     let mut v: Vec<KernelVariant> = list
         .into_iter()

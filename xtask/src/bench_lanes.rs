@@ -174,12 +174,16 @@ fn source_texture(tm: usize) -> String {
 /// texels) at rows that differ between the lanes, B read from a storage buffer at columns the
 /// eight invocations of a workgroup share (one load and a broadcast), the split of `gemm_cpu`;
 /// each invocation owns TM rows x 4·TNQ columns.
-fn source_texture_a(tm: usize, tnq: usize) -> String {
+fn source_texture_a(tm: usize, tnq: usize, b_texture: bool) -> String {
     let mut s = String::new();
     s += "struct Params { m: u32, n: u32, k: u32, pad: u32 }\n";
     s += "@group(0) @binding(0) var<uniform> p: Params;\n";
     s += "@group(0) @binding(1) var ta: texture_2d<f32>;\n";
-    s += "@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;\n";
+    if b_texture {
+        s += "@group(0) @binding(2) var tb: texture_2d<f32>;\n";
+    } else {
+        s += "@group(0) @binding(2) var<storage, read> b: array<vec4<f32>>;\n";
+    }
     s += "@group(0) @binding(3) var<storage, read_write> c: array<vec4<f32>>;\n";
     s += "@compute @workgroup_size(8, 1, 1)\n";
     s += "fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {\n";
@@ -195,7 +199,13 @@ fn source_texture_a(tm: usize, tnq: usize) -> String {
     }
     s += &k_loop(
         (tm, tnq),
-        |r, j| format!("b[(kk * 4u + {r}u) * nq + cb + {j}u]"),
+        |r, j| {
+            if b_texture {
+                format!("textureLoad(tb, vec2<i32>(i32(cb + {j}u), i32(kk * 4u + {r}u)), 0)")
+            } else {
+                format!("b[(kk * 4u + {r}u) * nq + cb + {j}u]")
+            }
+        },
         |i| format!("textureLoad(ta, vec2<i32>(i32(kk), r{i}), 0)"),
     );
     for i in 0..tm {
@@ -226,7 +236,8 @@ fn time_block(
             match kind {
                 Kind::Subgroup => source_subgroup(tn),
                 Kind::Texture => source_texture(tm),
-                Kind::TextureA => source_texture_a(tm, tn),
+                Kind::TextureA => source_texture_a(tm, tn, false),
+                Kind::TextureAB => source_texture_a(tm, tn, true),
                 Kind::Lanes => source(tm, tn),
             }
             .into(),
@@ -271,7 +282,7 @@ fn time_block(
             wgpu::BindingResource::TextureView(&ta),
             bb.as_entire_binding(),
         )
-    } else if kind == Kind::Texture {
+    } else if kind == Kind::Texture || kind == Kind::TextureAB {
         ta = texture("a", &a, k / 4, m);
         tb = texture("b", &b, n / 4, k);
         (
@@ -305,7 +316,9 @@ fn time_block(
     });
     let groups = match kind {
         Kind::Texture => ((n / 4).div_ceil(8) as u32, m.div_ceil(tm) as u32),
-        Kind::TextureA => ((n / 4).div_ceil(tn) as u32, m.div_ceil(8 * tm) as u32),
+        Kind::TextureA | Kind::TextureAB => {
+            ((n / 4).div_ceil(tn) as u32, m.div_ceil(8 * tm) as u32)
+        }
         _ => (n.div_ceil(8 * tn) as u32, m.div_ceil(tm) as u32),
     };
     let groups = [groups.0, groups.1, 1];
@@ -425,14 +438,19 @@ pub fn run(args: &[String]) -> Result<(), String> {
             let (tm, tn, sg) = match b.as_str() {
                 "sg1" => (8, 1, Kind::Subgroup),
                 "sg2" => (8, 2, Kind::Subgroup),
-                t if t.starts_with("ta")
+                t if (t.starts_with("ta") || t.starts_with("tb"))
                     && t[2..].split('x').all(|v| v.parse::<usize>().is_ok()) =>
                 {
                     let v: Vec<usize> = t[2..].split('x').map(|x| x.parse().unwrap()).collect();
                     let &[tm, tnq] = v.as_slice() else {
-                        return Err("A-texture blocks are taTMxTNQ".into());
+                        return Err("texture blocks are taTMxTNQ or tbTMxTNQ".into());
                     };
-                    (tm, tnq, Kind::TextureA)
+                    let kind = if t.starts_with("ta") {
+                        Kind::TextureA
+                    } else {
+                        Kind::TextureAB
+                    };
+                    (tm, tnq, kind)
                 }
                 t if t.starts_with("tex") && t[3..].parse::<usize>().is_ok() => {
                     (t[3..].parse().unwrap(), 4, Kind::Texture)
@@ -475,6 +493,7 @@ enum Kind {
     Subgroup,
     Texture,
     TextureA,
+    TextureAB,
 }
 
 /// The default context's adapter with `SUBGROUP` added where it has it.
