@@ -39,7 +39,7 @@ fn a_at(i: u32) -> AV {
 // (the GPU profile's f16 storage) and widened to f32 where it is read.
 #ifdef B_TEXTURE
 @group(0) @binding(2) var b_tex: texture_2d_array<f32>;
-const B_LAYER_ROWS: u32 = 4096u;
+const B_LAYER_ROWS: u32 = 2048u;
 
 // Columns 4·q .. 4·q + 4 of row k of B.
 fn b4(k: u32, q: u32) -> vec4<f32> {

@@ -58,9 +58,10 @@ pub enum Layout {
 }
 
 /// Rows of a texture-held GEMM weight per texture layer (`B_LAYER_ROWS` in
-/// `shaders/shared/operands.wgsl`): within WebGPU's default `max_texture_dimension_2d` (8192),
-/// and a power of two so that the shader splits a row index with a mask and a shift.
-pub const B_LAYER_ROWS: usize = 4096;
+/// `shaders/shared/operands.wgsl`): within the `max_texture_dimension_2d` of wgpu's downlevel
+/// limits (2048) and WebGPU's (8192), and a power of two so that the shader splits a row index
+/// with a mask and a shift.
+pub const B_LAYER_ROWS: usize = 2048;
 
 /// What a tensor is for; decides where its memory comes from.
 #[derive(Clone, Debug)]
