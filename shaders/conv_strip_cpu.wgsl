@@ -3,9 +3,8 @@
 // taps of a kernel row read overlapping windows of the input row, so each input pixel of the
 // strip's TM + KW − 1 wide window is loaded once per kernel row and feeds KW taps, where the
 // implicit GEMM (gemm_cpu) loads it once per tap. The 16 invocations of a workgroup own the same
-// columns of 16 consecutive image rows (B's addresses are the same in every invocation, although
-// on lavapipe such a read costs about what any other does: what saves time is that each B read
-// feeds TM pixels, notes/thin-layers.md).
+// columns of 16 consecutive image rows, so B's texels (B_TEXTURE, snippet operands) are fetched
+// at the same address by every invocation and each feeds TM pixels.
 // Geometry, the A-read (snippet im2col) and the epilogue are those of gemm_cpu (`GemmParams`:
 // kw = KW, stride 1, the grid
 // `in_h × in_w`, `m / out_w` output rows). Grid: x over strips of a row, y over groups of 16

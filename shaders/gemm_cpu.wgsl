@@ -1,6 +1,6 @@
 // C[M,N] = epilogue(A[M,K] · B[K,N]) for CPU adapters (lavapipe): each invocation owns a
-// TM x 16 block of C in registers (unrolled by the preprocessor), loads A and B directly as vec4
-// and never touches workgroup memory. A 4x4 workgroup covers 4·TM rows x 64 columns (lanes that
+// TM x 16 block of C in registers (unrolled by the preprocessor), loads A directly as vec4,
+// fetches B as texels (B_TEXTURE, snippet operands) and never touches workgroup memory. A 4x4 workgroup covers 4·TM rows x 64 columns (lanes that
 // share rows or columns measured faster here than a linear numbering of blocks); for narrow C
 // (`p.col_blocks` < 4) it covers 16/col_blocks·TM rows x 16·col_blocks columns instead, so that
 // no lane idles on columns past N.

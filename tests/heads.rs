@@ -396,6 +396,12 @@ fn conv_from_a_texture_held_map_matches_reference() {
         case(3, 2, 8, 20, Act::Silu, true),
         case(5, 1, 12, 7, Act::Gelu, false),
         case(1, 1, 32, 48, Act::None, false),
+        // No bias and no residual: the unread epilogue slots bind neither A nor B (both
+        // texture-held) but the graph's placeholder.
+        ConvCase {
+            bn: false,
+            ..case(3, 1, 8, 8, Act::None, false)
+        },
     ];
     for (i, case) in cases.iter().enumerate() {
         let kernels = check_conv_reading(KernelProfile::Cpu, case, 1710 + i as u64, true);

@@ -22,7 +22,7 @@ pub struct MemoryReport {
     pub intermediate_no_reuse: u64,
     /// Inputs and outputs (dedicated buffers).
     pub io: u64,
-    /// Weights (in buffers, or texture-held).
+    /// Weights (buffers, and the whole textures of texture-held ones).
     pub weights: u64,
     /// Texture-held intermediates ([`Layout::Texture`](super::Layout::Texture)), one texture each.
     pub textures: u64,
@@ -40,6 +40,15 @@ impl MemoryReport {
 /// Rounds a binding size up so vec4 views of it stay whole.
 pub(crate) fn padded(bytes: u64) -> u64 {
     bytes.div_ceil(16) * 16
+}
+
+/// Device bytes of a weight: its buffer, or its whole texture (a texture-held weight's last
+/// layer is allocated in full, [`TensorInfo::texels`](super::TensorInfo::texels)).
+fn weight_bytes(info: &super::TensorInfo) -> u64 {
+    match info.texels() {
+        Some([w, h, layers]) => (w * h * layers * 16) as u64,
+        None => padded(info.bytes()),
+    }
 }
 
 impl MemoryPlan {
@@ -77,7 +86,7 @@ impl MemoryPlan {
         let mut report = MemoryReport::default();
         for (t, info) in tensors.iter().enumerate() {
             match info.kind {
-                TensorKind::Weight(_) => report.weights += padded(info.bytes()),
+                TensorKind::Weight(_) => report.weights += weight_bytes(info),
                 _ if info.in_texture() => report.textures += info.bytes(),
                 TensorKind::Input => report.io += padded(info.bytes()),
                 TensorKind::Intermediate if info.is_output => report.io += padded(info.bytes()),

@@ -167,11 +167,11 @@ fn allocate_textures(
 fn write_weight_texels(
     queue: &wgpu::Queue,
     texture: &wgpu::Texture,
-    [width, height, layers]: [usize; 3],
+    [width, height, _]: [usize; 3],
     data: &[f32],
 ) {
     let row = width * 4;
-    for (layer, rows) in data.chunks(row * height).enumerate().take(layers) {
+    for (layer, rows) in data.chunks(row * height).enumerate() {
         queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture,
